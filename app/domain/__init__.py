@@ -1,0 +1,1 @@
+"""Pure domain code: fields, navigation, algorithms, experiments. No HTTP, no DB, no Ray."""

@@ -1,0 +1,1 @@
+"""The paper's learners (sarsa, qlearning, dqn, dueling_dqn) and the full-knowledge planner."""

@@ -1,0 +1,136 @@
+"""Trained policies and their file format.
+
+A policy file is a NumPy ``.npz`` archive:
+
+- ``meta``: a JSON string with ``kind`` (``tabular`` | ``network``), ``algorithm``, ``reward``,
+  ``bounds`` {x_min, x_max, y_min, y_max}, and for networks ``dueling``;
+- tabular: ``q`` (ny, nx, 16) float64, Q-values per grid cell (row = y) and heading k
+  (``theta = 2 pi k / 16``);
+- network: ``w0, b0, w1, b1, ...`` the MLP layers (``w`` of shape (out, in), ReLU between),
+  input = position normalised to [-1, 1] over the bounds; the dueling head stores the value
+  stream as ``wv, bv`` and the advantage stream as ``wa, ba`` after the shared layers.
+
+Greedy actions need only NumPy, so the API can serve routes without torch.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.domain.errors import InvalidInput
+from app.domain.fields.base import Bounds, FloatArray
+
+
+def cell_index(bounds: Bounds, shape: tuple[int, int], positions: FloatArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Grid cell (row j, column i) of each position for a (ny, nx) grid over ``bounds``."""
+    ny, nx = shape
+    p = np.atleast_2d(positions)
+    i = np.clip(((p[:, 0] - bounds.x_min) / bounds.width * nx).astype(np.int64), 0, nx - 1)
+    j = np.clip(((p[:, 1] - bounds.y_min) / bounds.height * ny).astype(np.int64), 0, ny - 1)
+    return j, i
+
+
+def normalise(bounds: Bounds, positions: FloatArray) -> FloatArray:
+    """Positions mapped to [-1, 1]^2 over the workspace: the networks' input."""
+    p = np.atleast_2d(positions)
+    lo = np.array([bounds.x_min, bounds.y_min])
+    size = np.array([bounds.width, bounds.height])
+    return (2.0 * (p - lo) / size - 1.0).astype(np.float32)
+
+
+@dataclass
+class TabularPolicy:
+    """Greedy over a Q-table (ny, nx, 16) on a grid over ``bounds``."""
+
+    q: FloatArray
+    bounds: Bounds
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def act(self, positions: FloatArray) -> NDArray[np.int64]:
+        j, i = cell_index(self.bounds, self.q.shape[:2], positions)
+        return np.argmax(self.q[j, i], axis=1).astype(np.int64)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {"q": self.q}
+
+
+@dataclass
+class NetworkPolicy:
+    """Greedy over an MLP's Q-values, evaluated in NumPy."""
+
+    layers: list[tuple[FloatArray, FloatArray]]
+    bounds: Bounds
+    dueling: bool = False
+    head: dict[str, FloatArray] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def q_values(self, positions: FloatArray) -> FloatArray:
+        h = normalise(self.bounds, positions).astype(np.float64)
+        for n, (w, b) in enumerate(self.layers):
+            h = h @ w.T + b
+            if self.dueling or n < len(self.layers) - 1:
+                h = np.maximum(h, 0.0)
+        if not self.dueling:
+            return h
+        value = h @ self.head["wv"].T + self.head["bv"]
+        adv = h @ self.head["wa"].T + self.head["ba"]
+        return value + adv - adv.mean(axis=1, keepdims=True)
+
+    def act(self, positions: FloatArray) -> NDArray[np.int64]:
+        return np.argmax(self.q_values(positions), axis=1).astype(np.int64)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out: dict[str, np.ndarray] = {}
+        for n, (w, b) in enumerate(self.layers):
+            out[f"w{n}"], out[f"b{n}"] = w, b
+        out.update(self.head)
+        return out
+
+
+AnyPolicy = TabularPolicy | NetworkPolicy
+
+
+def policy_to_bytes(policy: AnyPolicy) -> bytes:
+    """Serialise to the documented ``.npz`` format."""
+    kind = "tabular" if isinstance(policy, TabularPolicy) else "network"
+    meta = {**policy.meta, "kind": kind, "bounds": policy.bounds.to_dict()}
+    if isinstance(policy, NetworkPolicy):
+        meta["dueling"] = policy.dueling
+    buf = io.BytesIO()
+    np.savez_compressed(buf, meta=np.array(json.dumps(meta)), **policy.arrays())
+    return buf.getvalue()
+
+
+def policy_from_bytes(data: bytes) -> AnyPolicy:
+    """Load a policy written by ``policy_to_bytes``."""
+    try:
+        archive = np.load(io.BytesIO(data), allow_pickle=False)
+        meta = json.loads(str(archive["meta"]))
+        bounds = Bounds(**meta["bounds"])
+        if meta["kind"] == "tabular":
+            return TabularPolicy(np.asarray(archive["q"], dtype=np.float64), bounds, meta)
+        n_layers = sum(1 for name in archive.files if name.startswith("w") and name[1:].isdigit())
+        layers = [(archive[f"w{n}"].astype(np.float64), archive[f"b{n}"].astype(np.float64)) for n in range(n_layers)]
+        head = {name: archive[name].astype(np.float64) for name in ("wv", "bv", "wa", "ba") if name in archive.files}
+        return NetworkPolicy(layers, bounds, bool(meta.get("dueling")), head, meta)
+    except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+        raise InvalidInput("policy", f"not a FlowRoute policy file ({exc})") from exc
+
+
+def save_policy(policy: AnyPolicy, path: Path) -> None:
+    path.write_bytes(policy_to_bytes(policy))
+
+
+def load_policy(path: Path) -> AnyPolicy:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InvalidInput("policy", f"cannot read {path}: {exc.strerror}") from exc
+    return policy_from_bytes(data)

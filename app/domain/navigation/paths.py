@@ -1,0 +1,91 @@
+"""Routes and their metrics: a greedy policy rolled out from starts, with SPEC 1 accounting."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from app.domain.fields.base import FloatArray
+from app.domain.navigation.environment import VectorEnv
+from app.domain.navigation.rewards import Reward
+from app.domain.navigation.world import World
+
+
+class Policy(Protocol):
+    """Maps positions (n, 2) m to heading indices (n,)."""
+
+    def act(self, positions: FloatArray) -> NDArray[np.int64]: ...
+
+
+@dataclass
+class PathResult:
+    """A route from ``start``: effort (SPEC 1), time s, distance m, steps, reached, points (k, 2) m."""
+
+    start: tuple[float, float]
+    reached: bool
+    steps: int
+    effort: float
+    time: float
+    distance: float
+    points: FloatArray
+    effort_ratio: float | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "start": [float(self.start[0]), float(self.start[1])],
+            "reached": bool(self.reached),
+            "steps": int(self.steps),
+            "effort": round(float(self.effort), 6),
+            "time": round(float(self.time), 6),
+            "distance": round(float(self.distance), 6),
+            "effort_ratio": None if self.effort_ratio is None else round(float(self.effort_ratio), 6),
+            "points": [[round(float(x), 4), round(float(y), 4)] for x, y in self.points],
+        }
+        out.update(self.extra)
+        return out
+
+
+def rollout(world: World, policy: Policy, starts: FloatArray) -> list[PathResult]:
+    """Follow ``policy`` greedily from each start (n, 2) until the goal or ``max_steps``."""
+    starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
+    n = starts.shape[0]
+    env = VectorEnv(world, n, Reward.ENERGY)
+    env.reset(starts)
+    trace = [starts.copy()]
+    effort = np.zeros(n)
+    moved = np.zeros(n, dtype=np.int64)
+    steps = np.zeros(n, dtype=np.int64)
+    reached = np.zeros(n, dtype=bool)
+    active = np.ones(n, dtype=bool)
+    for _ in range(world.max_steps):
+        actions = policy.act(env.positions)
+        before = env.positions.copy()
+        res = env.step(actions)
+        # Vessels already finished stay where they were and accrue nothing.
+        env.positions[~active] = before[~active]
+        effort += np.where(active, res.efforts, 0.0)
+        moved += active & ~res.blocked
+        steps += active
+        reached |= active & res.reached
+        trace.append(env.positions.copy())
+        active &= ~res.done
+        if not active.any():
+            break
+    points = np.stack(trace, axis=1)  # (n, T+1, 2)
+    dt = world.vessel.dt
+    return [
+        PathResult(
+            start=(float(starts[i, 0]), float(starts[i, 1])),
+            reached=bool(reached[i]),
+            steps=int(steps[i]),
+            effort=float(effort[i]),
+            time=float(steps[i] * dt),
+            distance=float(moved[i] * world.vessel.step_length),
+            points=points[i, : steps[i] + 1],
+        )
+        for i in range(n)
+    ]

@@ -1,0 +1,147 @@
+"""A navigation problem: field + obstacles + goal + vessel, and its compiled-kernel arrays."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import NamedTuple
+
+import numpy as np
+
+from app.domain.errors import InvalidInput
+from app.domain.fields.base import Bounds, FloatArray, FlowField, max_flow_speed
+from app.domain.fields.gridded import GriddedField
+from app.domain.fields.lamb import LambField
+from app.domain.navigation import kernels as k
+from app.domain.navigation.obstacles import ObstacleMap, Polygon
+from app.domain.navigation.vessel import Vessel, headings
+
+DEFAULT_MAX_STEPS = 200
+DEFAULT_LAMBDA = 5.0
+
+
+class WorldArrays(NamedTuple):
+    """The world as the compiled kernels see it (see ``kernels`` for each array)."""
+
+    vort: FloatArray
+    grid: FloatArray
+    ggeom: FloatArray
+    obst: np.ndarray
+    ogeom: FloatArray
+    params: FloatArray
+    dirs: FloatArray
+
+
+def obstacle_cell(bounds: Bounds, vessel: Vessel, flow: FlowField) -> float:
+    """Raster cell: a tenth of a step, and no coarser than a gridded field's spacing."""
+    cell = vessel.step_length / 10.0
+    if isinstance(flow, GriddedField):
+        cell = min(cell, *flow.spacing)
+    # Keep the raster within ~4 M cells on very large regions.
+    cell = max(cell, math.sqrt(bounds.width * bounds.height / 4e6))
+    return cell
+
+
+@dataclass(frozen=True)
+class World:
+    """Everything a vessel's episode depends on (SPEC 1)."""
+
+    flow: FlowField
+    goal: tuple[float, float]
+    vessel: Vessel
+    polygons: tuple[Polygon, ...] = ()
+    goal_radius: float | None = None
+    max_steps: int = DEFAULT_MAX_STEPS
+    goal_lambda: float = DEFAULT_LAMBDA
+    obstacles: ObstacleMap = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1:
+            raise InvalidInput("max_steps", "must be at least 1")
+        radius = self.vessel.step_length if self.goal_radius is None else self.goal_radius
+        if not math.isfinite(radius) or radius <= 0:
+            raise InvalidInput("goal_radius", "must be a positive finite number")
+        object.__setattr__(self, "goal_radius", float(radius))
+        land = self.flow if isinstance(self.flow, GriddedField) else None
+        cell = obstacle_cell(self.bounds, self.vessel, self.flow)
+        object.__setattr__(self, "obstacles", ObstacleMap.build(self.bounds, cell, self.polygons, land))
+        self.check_free("goal", np.asarray(self.goal, dtype=np.float64))
+
+    @property
+    def bounds(self) -> Bounds:
+        return self.flow.bounds
+
+    @property
+    def radius(self) -> float:
+        assert self.goal_radius is not None
+        return self.goal_radius
+
+    @cached_property
+    def v_fm(self) -> float:
+        """Largest flow speed over the workspace (m/s)."""
+        return max_flow_speed(self.flow)
+
+    @property
+    def collision_samples(self) -> int:
+        """Samples per step: spacing <= step/10 and <= the raster cell (SPEC 1)."""
+        return max(10, math.ceil(self.vessel.step_length / self.obstacles.cell))
+
+    def check_free(self, name: str, point: FloatArray) -> None:
+        """Raise ``InvalidInput`` unless ``point`` (2,) is finite, inside and not blocked."""
+        p = np.asarray(point, dtype=np.float64).reshape(-1)
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            raise InvalidInput(name, "must be a finite [x, y] pair")
+        if not self.bounds.contains(p[None])[0]:
+            raise InvalidInput(name, f"({p[0]:g}, {p[1]:g}) is outside the workspace")
+        if self.obstacles.is_blocked(p[None])[0]:
+            raise InvalidInput(name, f"({p[0]:g}, {p[1]:g}) is inside an obstacle or on land")
+
+    @cached_property
+    def arrays(self) -> WorldArrays:
+        b = self.bounds
+        if isinstance(self.flow, LambField):
+            va = self.flow.vortex_array
+            vort = np.column_stack([va[:, 0], va[:, 1], 1.0 / va[:, 2] ** 2, va[:, 3] / (2 * np.pi)])
+            grid = np.zeros((2, 1, 1))
+            ggeom = np.array([0.0, 0.0, 1.0, 1.0])
+        elif isinstance(self.flow, GriddedField):
+            vort = np.zeros((0, 4))
+            grid = np.ascontiguousarray(self.flow.water_uv)
+            dx, dy = self.flow.spacing
+            ggeom = np.array([self.flow.x[0], self.flow.y[0], dx, dy])
+        else:
+            raise TypeError(f"no compiled kernel for {type(self.flow).__name__}")
+        params = np.zeros(k.P_COUNT)
+        params[[k.P_XMIN, k.P_XMAX, k.P_YMIN, k.P_YMAX]] = b.as_array()
+        params[k.P_GX], params[k.P_GY] = self.goal
+        params[k.P_GOAL_RADIUS] = self.radius
+        params[k.P_SPEED] = self.vessel.speed
+        params[k.P_STEP] = self.vessel.step_length
+        params[k.P_KAPPA] = self.vessel.kappa
+        params[k.P_BETA] = self.vessel.beta
+        params[k.P_VFM] = self.v_fm
+        params[k.P_MAX_STEPS] = self.max_steps
+        params[k.P_LAMBDA] = self.goal_lambda
+        params[k.P_COLLISION_SAMPLES] = self.collision_samples
+        return WorldArrays(
+            np.ascontiguousarray(vort, dtype=np.float64),
+            grid.astype(np.float64),
+            ggeom.astype(np.float64),
+            np.ascontiguousarray(self.obstacles.blocked),
+            self.obstacles.geometry,
+            params,
+            headings(),
+        )
+
+    def polyline_effort(self, points: FloatArray) -> float:
+        """Effort of following ``points`` (k, 2) m at the vessel's speed (SPEC 1 integral)."""
+        a = self.arrays
+        return float(k.polyline_effort(a.vort, a.grid, a.ggeom, a.params, np.ascontiguousarray(points, dtype=np.float64)))
+
+    def segment_blocked(self, a_xy: FloatArray, b_xy: FloatArray) -> bool:
+        """Dense collision test of one segment (spacing no coarser than the raster)."""
+        w = self.arrays
+        length = float(np.hypot(*(np.asarray(b_xy) - np.asarray(a_xy))))
+        n = max(1, math.ceil(length / min(self.obstacles.cell, self.vessel.step_length / 10)))
+        return bool(k.segment_blocked(w.obst, w.ogeom, w.params, a_xy[0], a_xy[1], b_xy[0], b_xy[1], n))
