@@ -42,9 +42,15 @@ class DQNConfig:
     buffer_size: int = 100_000
     """Replay buffer capacity (transitions)."""
     tau: float = 0.001
-    """Soft target update rate."""
+    """Soft target update rate, applied every ``target_every`` environment steps."""
     target_every: int = 5
-    """Soft target update applied every C gradient updates."""
+    """The paper's C, counted in environment steps (it takes one gradient step per env step).
+
+    With ``num_envs`` vessels per gradient step, each update stands for ``num_envs /
+    updates_per_step`` environment steps, so it applies the compounded rate
+    ``1 - (1 - tau) ** (num_envs / (updates_per_step * target_every))``: the target network
+    tracks the online one at the paper's pace per environment step.
+    """
     epsilon: float = 0.1
     """Exploration rate (epsilon-greedy)."""
     num_envs: int = 32
@@ -57,8 +63,8 @@ class DQNConfig:
     """Rewards are multiplied by this for the network (keeps Q-values near 1)."""
     double: bool = False
     """Use the online network to pick the next action (Double DQN)."""
-    huber: bool = False
-    """Huber loss instead of the paper's squared error (eq. 7)."""
+    huber: bool = True
+    """Huber loss (robust to the large blocked-step and timeout penalties) instead of eq. 7's square."""
     grad_clip: float = 10.0
     """Gradient norm clip."""
 
@@ -138,6 +144,7 @@ def train_dqn(
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=cfg.lr)
     online_params = list(q_network.parameters())
+    tau_per_update = 1.0 - (1.0 - cfg.tau) ** (cfg.num_envs / (cfg.updates_per_step * cfg.target_every))
     target_params = list(target_network.parameters())
     buffer = ReplayBuffer(cfg.buffer_size, dev)
     env = VectorEnv(world, cfg.num_envs, reward, seed)
@@ -147,7 +154,6 @@ def train_dqn(
     log = EpisodeLog(episodes)
     start = time.perf_counter()
     last_report = start
-    updates = 0
     while log.done < episodes:
         obs = normalise(bounds, positions)
         with torch.no_grad():
@@ -182,10 +188,8 @@ def train_dqn(
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(online_params, cfg.grad_clip)
                 optimizer.step()
-                updates += 1
-                if updates % cfg.target_every == 0:
-                    with torch.no_grad():
-                        torch._foreach_lerp_(target_params, online_params, cfg.tau)
+                with torch.no_grad():
+                    torch._foreach_lerp_(target_params, online_params, tau_per_update)
         now = time.perf_counter()
         if now - last_report >= REPORT_EVERY_S:
             last_report = now
