@@ -1,0 +1,348 @@
+"""Current snapshots from the NetCDF files users actually have, as metric ``GriddedField``s.
+
+Read: ``copernicusmarine`` ``subset()``/``open_dataset()`` output (float32, ``_FillValue``
+9.97e36 or NaN, several depth levels, time in hours since 1950), older MOTU files (int16 with
+``scale_factor``, ``_FillValue`` -32767, NETCDF3_CLASSIC), ``lat``/``lon`` or
+``latitude``/``longitude`` names, 0-360 longitudes, descending latitudes, a missing or scalar
+depth or time. The pipeline: pick the nearest time and the surface (or nearest) depth, cut to
+the box, then resample onto a regular grid of the local metric frame spanning exactly the
+box (SPEC 1), at about the native resolution. Land (NaN) stays NaN: velocities are bilinear
+over the water corners only, and a target node is land when its nearest native node is.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import xarray as xr
+
+from app.domain.errors import InvalidInput
+from app.domain.fields.base import FloatArray
+from app.domain.fields.gridded import GriddedField
+from app.domain.geo import BBox, parse_bbox, wrap_lon
+
+DEFAULT_MAX_CELLS = 250_000
+"""Largest grid (native nodes in the box) accepted: ~500 x 500 nodes, 40 x 40 degrees at 1/12 deg."""
+
+MAX_ABS_SPEED = 100.0
+"""Components beyond this (m/s) are undeclared fill values (e.g. netCDF's 9.97e36), i.e. land."""
+
+U_NAMES = ("uo", "u", "water_u", "ugos", "eastward_velocity")
+V_NAMES = ("vo", "v", "water_v", "vgos", "northward_velocity")
+U_STANDARD = ("eastward_sea_water_velocity", "surface_eastward_sea_water_velocity", "sea_water_x_velocity")
+V_STANDARD = ("northward_sea_water_velocity", "surface_northward_sea_water_velocity", "sea_water_y_velocity")
+DEPTH_NAMES = ("depth", "deptht", "depthu", "depthv", "lev", "z", "elevation")
+KEPT_ATTRIBUTES = (
+    "title", "source", "institution", "producer", "credit", "references", "Conventions", "copernicusmarine_version", "licence"
+)
+
+
+@dataclass(frozen=True)
+class FieldMetadata:
+    """What was imported: where from, which time and depth, and the grid the vessel sees."""
+
+    source: str
+    """File name, or ``cmems:<dataset_id>`` for a fetched snapshot."""
+    dataset_id: str | None
+    """From the file's attributes or a ``cmems_...`` file name; None when unknown."""
+    attributes: dict[str, str]
+    """The dataset's descriptive global attributes (title, source, institution, credit...)."""
+    variables: tuple[str, str]
+    """Names of the eastward and northward components read."""
+    time: datetime | None
+    """The time step used (UTC), None when the file has no time."""
+    depth: float | None
+    """The depth level used (m, positive down), None when the file has none."""
+    bbox: BBox
+    """The workspace in lon/lat: the requested box."""
+    data_extent: BBox
+    """lon/lat extent of the native nodes read (one node beyond the box where available)."""
+    native_shape: tuple[int, int]
+    """(ny, nx) native nodes read."""
+    shape: tuple[int, int]
+    """(ny, nx) nodes of the metric grid."""
+    spacing_m: tuple[float, float]
+    """(dx, dy) m between metric grid nodes."""
+    land_fraction: float
+    """Share of metric grid nodes that are land."""
+    max_speed: float
+    """Largest current speed over water nodes (m/s)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "source": self.source,
+            "dataset_id": self.dataset_id,
+            "attributes": dict(self.attributes),
+            "variables": list(self.variables),
+            "time": None if self.time is None else self.time.strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "depth": self.depth,
+            "bbox": self.bbox.to_list(),
+            "data_extent": self.data_extent.to_list(),
+            "native_shape": list(self.native_shape),
+            "shape": list(self.shape),
+            "spacing_m": [round(self.spacing_m[0], 3), round(self.spacing_m[1], 3)],
+            "land_fraction": round(self.land_fraction, 6),
+            "max_speed": round(self.max_speed, 6),
+        }
+
+
+class ImportedField(NamedTuple):
+    """A field ready for a ``World`` and its metadata (unpacks as ``field, meta``)."""
+
+    field: GriddedField
+    metadata: FieldMetadata
+
+
+def parse_time(value: Any, field: str = "time") -> datetime:
+    """An ISO-8601 string or datetime -> naive UTC; naive input is taken as UTC (never local time)."""
+    if isinstance(value, str):
+        text = value.strip()
+        if text.endswith(("Z", "z")):
+            text = text[:-1] + "+00:00"
+        try:
+            value = datetime.fromisoformat(text)
+        except ValueError:
+            raise InvalidInput(field, f"expected an ISO-8601 time such as 2016-09-15T12:00:00Z, got {value!r}") from None
+    if not isinstance(value, datetime):
+        raise InvalidInput(field, "must be an ISO-8601 time")
+    return value.astimezone(UTC).replace(tzinfo=None) if value.tzinfo else value
+
+
+def _iso(t: datetime) -> str:
+    return t.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _open(source: str | Path | bytes) -> tuple[xr.Dataset, str]:
+    """Open lazily with the netCDF4 engine (it reads NETCDF3_CLASSIC and NETCDF4 alike)."""
+    if isinstance(source, bytes):
+        import netCDF4
+
+        try:
+            nc = netCDF4.Dataset("upload.nc", mode="r", memory=source)
+        except OSError:
+            raise InvalidInput("file", "is not a NetCDF file (netCDF-3 or netCDF-4/HDF5)") from None
+        return xr.open_dataset(xr.backends.NetCDF4DataStore(nc)), "upload"
+    path = Path(source)
+    if not path.is_file():
+        raise InvalidInput("file", f"{path} does not exist")
+    try:
+        return xr.open_dataset(path, engine="netcdf4"), path.name
+    except (OSError, ValueError) as exc:
+        raise InvalidInput("file", f"{path.name} is not a readable NetCDF file ({exc})") from None
+
+
+def _find_variable(ds: xr.Dataset, names: tuple[str, ...], standard: tuple[str, ...], what: str) -> str:
+    for name, var in ds.data_vars.items():
+        if var.attrs.get("standard_name") in standard:
+            return str(name)
+    for name in names:
+        if name in ds.data_vars:
+            return name
+    raise InvalidInput("file", f"no {what} current variable (looked for standard_name {standard[0]} or names {', '.join(names)})")
+
+
+def _find_coord(ds: xr.Dataset, names: tuple[str, ...], standard: str, units: tuple[str, ...]) -> str | None:
+    for name, var in ds.variables.items():
+        if var.attrs.get("standard_name") == standard or var.attrs.get("units") in units:
+            return str(name)
+    return next((n for n in names if n in ds.variables), None)
+
+
+def _dataset_id(ds: xr.Dataset, label: str) -> str | None:
+    for key in ("flowroute_dataset_id", "subset:datasetId", "dataset_id"):
+        if key in ds.attrs:
+            return str(ds.attrs[key])
+    match = re.match(r"(cmems_.+?)(_\d{10,})?\.nc$", label)
+    return match.group(1) if match else None
+
+
+def _select_time(
+    da: xr.DataArray, tname: str | None, time: datetime | None, tolerance: timedelta | None
+) -> tuple[xr.DataArray, datetime | None]:
+    """The nearest time step; refuse a time outside the file's steps by more than ``tolerance``."""
+    if tname is None or tname not in da.coords:
+        return da, None
+    times = np.atleast_1d(da[tname].values)
+    if not np.issubdtype(times.dtype, np.datetime64):
+        raise InvalidInput("file", f"its time coordinate {tname!r} could not be decoded as dates")
+    stamps = [datetime.fromisoformat(str(np.datetime_as_string(t, unit="s"))) for t in times]
+    if time is None:
+        if len(stamps) > 1:
+            raise InvalidInput("time", f"the file has {len(stamps)} time steps ({_iso(min(stamps))} .. {_iso(max(stamps))}); choose one")
+        index = 0
+    else:
+        index = int(np.argmin([abs((s - time).total_seconds()) for s in stamps]))
+        if tolerance is None:
+            steps = np.diff(sorted(stamps))
+            tolerance = timedelta(seconds=float(np.median([s.total_seconds() for s in steps]))) if len(steps) else timedelta(days=1)
+        if abs(stamps[index] - time) > tolerance:
+            raise InvalidInput("time", f"{_iso(time)} is outside the data's times {_iso(min(stamps))} .. {_iso(max(stamps))}")
+    if tname in da.dims:
+        da = da.isel({tname: index})
+    return da, stamps[index]
+
+
+def _select_depth(da: xr.DataArray, ds: xr.Dataset, depth: float | None) -> tuple[xr.DataArray, float | None]:
+    """The level nearest ``depth`` (default: the surface); ``elevation`` axes are negated."""
+    if depth is not None and (not math.isfinite(depth) or depth < 0):
+        raise InvalidInput("depth", "must be a finite depth in metres (positive down)")
+    dname = next((n for n in DEPTH_NAMES if n in da.dims or n in da.coords), None)
+    if dname is None:
+        dname = next((str(n) for n, c in da.coords.items() if c.attrs.get("positive") in ("up", "down") and str(n) in da.dims), None)
+    if dname is None:
+        return da, None
+    levels = np.atleast_1d(np.asarray(ds[dname].values, dtype=np.float64))
+    up = dname == "elevation" or ds[dname].attrs.get("positive") == "up"
+    depths = -levels if up else levels
+    index = int(np.argmin(np.abs(depths - (depth or 0.0))))
+    if dname in da.dims:
+        da = da.isel({dname: index})
+    return da, float(depths[index])
+
+
+def _axis_cut(axis: FloatArray, lo: float, hi: float, name: str, bbox: BBox) -> slice:
+    """Indices of the nodes covering [lo, hi] plus one beyond each side (for interpolation)."""
+    if axis.size < 2:
+        raise InvalidInput("file", f"needs at least two {name} nodes")
+    half = 0.5 * float(np.median(np.diff(axis)))
+    if axis[0] > lo + half + 1e-9 or axis[-1] < hi - half - 1e-9:
+        raise InvalidInput("bbox", f"{bbox.to_list()} is outside the data, whose {name} covers {axis[0]:g} .. {axis[-1]:g}")
+    i0 = max(0, int(np.searchsorted(axis, lo, side="right")) - 1)
+    i1 = min(axis.size - 1, int(np.searchsorted(axis, hi, side="left")))
+    return slice(i0, max(i1, i0 + 1) + 1)
+
+
+def _resample(native: FloatArray, target: FloatArray) -> tuple[np.ndarray, FloatArray, np.ndarray]:
+    """For each target coordinate: lower native index, fraction to the next, nearest index."""
+    f = np.interp(target, native, np.arange(native.size, dtype=np.float64))
+    i0 = np.minimum(np.floor(f).astype(np.int64), native.size - 2)
+    return i0, f - i0, np.rint(f).astype(np.int64)
+
+
+def regrid(lon: FloatArray, lat: FloatArray, u: FloatArray, v: FloatArray, bbox: BBox) -> GriddedField:
+    """u/v (ny, nx) on increasing lon/lat axes -> a regular metric grid spanning ``bbox``.
+
+    The frame is equirectangular about the box centre, so a regular lon/lat target grid is
+    regular in metres and ``uo``/``vo`` need no rotation. Node count per axis keeps the
+    native spacing (at least two nodes).
+    """
+    frame = bbox.frame
+    nx = max(2, round((bbox.lon_max - bbox.lon_min) / float(np.median(np.diff(lon)))) + 1)
+    ny = max(2, round((bbox.lat_max - bbox.lat_min) / float(np.median(np.diff(lat)))) + 1)
+    lon_t = np.linspace(bbox.lon_min, bbox.lon_max, nx)
+    lat_t = np.linspace(bbox.lat_min, bbox.lat_max, ny)
+    i0, tx, inear = _resample(lon, lon_t)
+    j0, ty, jnear = _resample(lat, lat_t)
+    water = ~(np.isnan(u) | np.isnan(v))
+    uw, vw = np.where(water, u, 0.0), np.where(water, v, 0.0)
+    weight_sum = np.zeros((ny, nx))
+    u_out = np.zeros((ny, nx))
+    v_out = np.zeros((ny, nx))
+    for dj, wy in ((0, 1 - ty), (1, ty)):
+        for di, wx in ((0, 1 - tx), (1, tx)):
+            jj, ii = np.ix_(j0 + dj, i0 + di)
+            w = np.outer(wy, wx) * water[jj, ii]
+            weight_sum += w
+            u_out += w * uw[jj, ii]
+            v_out += w * vw[jj, ii]
+    land = ~water[np.ix_(jnear, inear)] | (weight_sum <= 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u_out = np.where(land, np.nan, u_out / weight_sum)
+        v_out = np.where(land, np.nan, v_out / weight_sum)
+    x = frame.to_xy(np.column_stack([lon_t, np.full(nx, frame.lat0)]))[:, 0]
+    y = frame.to_xy(np.column_stack([np.full(ny, frame.lon0), lat_t]))[:, 1]
+    if land.all():
+        raise InvalidInput("bbox", f"the region {bbox.to_list()} is all land (no water nodes)")
+    return GriddedField(x, y, u_out, v_out, geo=frame)
+
+
+def from_dataset(
+    ds: xr.Dataset,
+    bbox: BBox | Any,
+    time: datetime | str | None = None,
+    depth: float | None = None,
+    max_cells: int = DEFAULT_MAX_CELLS,
+    label: str = "dataset",
+    time_tolerance: timedelta | None = None,
+) -> ImportedField:
+    """The pipeline on an opened dataset (see the module docstring); ``label`` names the source."""
+    box = bbox if isinstance(bbox, BBox) else parse_bbox(bbox)
+    when = None if time is None else parse_time(time)
+    uname = _find_variable(ds, U_NAMES, U_STANDARD, "eastward")
+    vname = _find_variable(ds, V_NAMES, V_STANDARD, "northward")
+    lon_name = _find_coord(ds, ("longitude", "lon", "nav_lon"), "longitude", ("degrees_east", "degree_east"))
+    lat_name = _find_coord(ds, ("latitude", "lat", "nav_lat"), "latitude", ("degrees_north", "degree_north"))
+    if lon_name is None or lat_name is None:
+        raise InvalidInput("file", "no longitude/latitude coordinates")
+    if ds[lon_name].ndim != 1 or ds[lat_name].ndim != 1:
+        raise InvalidInput("file", "curvilinear grids (2-D longitude/latitude) are not supported; use a regular lon/lat grid")
+    tname = _find_coord(ds, ("time", "t"), "time", ())
+    data = xr.Dataset({"u": ds[uname], "v": ds[vname]})
+    # 0-360 longitudes -> [-180, 180); both axes increasing, duplicates (0 and 360) dropped.
+    data = data.assign_coords({lon_name: [wrap_lon(float(x)) for x in ds[lon_name].values]})
+    data = data.drop_duplicates(lon_name).sortby([lon_name, lat_name])
+    u_da, t_used = _select_time(data["u"], tname, when, time_tolerance)
+    u_da, d_used = _select_depth(u_da, ds, depth)
+    v_da, _ = _select_time(data["v"], tname, when, time_tolerance)
+    v_da, _ = _select_depth(v_da, ds, depth)
+    lon = np.asarray(data[lon_name].values, dtype=np.float64)
+    lat = np.asarray(data[lat_name].values, dtype=np.float64)
+    cut = {
+        lon_name: _axis_cut(lon, box.lon_min, box.lon_max, "longitude", box),
+        lat_name: _axis_cut(lat, box.lat_min, box.lat_max, "latitude", box),
+    }
+    lon, lat = lon[cut[lon_name]], lat[cut[lat_name]]
+    if lon.size * lat.size > max_cells:
+        raise InvalidInput("bbox", f"the region has {lat.size} x {lon.size} grid nodes, over the limit of {max_cells}; use a smaller box")
+    slices = []
+    for da in (u_da, v_da):
+        extra = [d for d in da.dims if d not in (lon_name, lat_name)]
+        if any(da.sizes[d] != 1 for d in extra):
+            raise InvalidInput("file", f"{da.name} has unexpected dimensions {extra}; expected (time, depth, latitude, longitude)")
+        values = da.isel(cut).isel({d: 0 for d in extra}).transpose(lat_name, lon_name).values
+        values = np.asarray(values, dtype=np.float64)
+        slices.append(np.where(np.abs(values) > MAX_ABS_SPEED, np.nan, values))
+    u, v = slices
+    flow = regrid(lon, lat, u, v, box)
+    speeds = np.hypot(flow.u, flow.v)
+    meta = FieldMetadata(
+        source=label,
+        dataset_id=_dataset_id(ds, label),
+        attributes={k: str(ds.attrs[k]) for k in KEPT_ATTRIBUTES if k in ds.attrs},
+        variables=(uname, vname),
+        time=t_used,
+        depth=d_used,
+        bbox=box,
+        data_extent=BBox(float(lon[0]), float(lat[0]), float(lon[-1]), float(lat[-1])),
+        native_shape=(lat.size, lon.size),
+        shape=flow.u.shape,
+        spacing_m=flow.spacing,
+        land_fraction=float(flow.land_mask.mean()),
+        max_speed=float(np.nanmax(speeds)),
+    )
+    return ImportedField(flow, meta)
+
+
+def open_current_file(
+    source: str | Path | bytes,
+    bbox: BBox | Any,
+    time: datetime | str | None = None,
+    depth: float | None = None,
+    max_cells: int = DEFAULT_MAX_CELLS,
+    time_tolerance: timedelta | None = None,
+) -> ImportedField:
+    """Import a NetCDF file (a path, or the bytes of an upload) cut to ``bbox`` at ``time``/``depth``.
+
+    ``time`` may be omitted when the file has one step; it must lie within one time step
+    (or ``time_tolerance``) of the file's steps. ``depth`` defaults to the surface.
+    Raises ``InvalidInput`` naming ``file``, ``bbox``, ``time`` or ``depth``.
+    """
+    ds, label = _open(source)
+    with ds:
+        return from_dataset(ds, bbox, time, depth, max_cells, label, time_tolerance)

@@ -1,0 +1,218 @@
+"""Geography at the edges of the metric core: lon/lat boxes, points, GeoJSON obstacles, path lon/lat.
+
+The navigation core works in a local metric frame (SPEC 1). A geographic region is a lon/lat
+box mapped to that frame about its centre with :class:`GeoFrame` (equirectangular); this
+module turns what users write in degrees (boxes, goals, starts, GeoJSON obstacles) into
+metres, and adds lon/lat back to routes. Every error is an ``InvalidInput`` naming the field.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from app.domain.errors import InvalidInput
+from app.domain.fields.base import FloatArray, FlowField
+from app.domain.fields.gridded import GriddedField
+from app.domain.fields.projection import GeoFrame
+from app.domain.navigation.obstacles import Polygon, validate_polygon
+from app.domain.navigation.paths import PathResult
+
+
+class BBox(NamedTuple):
+    """A lon/lat box in degrees, longitudes in [-180, 180], ``lon_min < lon_max``, ``lat_min < lat_max``."""
+
+    lon_min: float
+    lat_min: float
+    lon_max: float
+    lat_max: float
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return (self.lon_min + self.lon_max) / 2.0, (self.lat_min + self.lat_max) / 2.0
+
+    @property
+    def frame(self) -> GeoFrame:
+        """The local metric frame of this region (SPEC 1: about the box centre)."""
+        return GeoFrame(*self.centre)
+
+    def to_list(self) -> list[float]:
+        return [self.lon_min, self.lat_min, self.lon_max, self.lat_max]
+
+
+def _finite(value: Any, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InvalidInput(field, "must be a finite number")
+    return float(value)
+
+
+def wrap_lon(lon: float) -> float:
+    """A longitude in [-180, 180): 0-360 files and boxes use the same numbers as CMEMS."""
+    return ((lon + 180.0) % 360.0) - 180.0
+
+
+def parse_bbox(value: Any, field: str = "bbox") -> BBox:
+    """``[lon_min, lat_min, lon_max, lat_max]`` (a list or ``"a,b,c,d"``) validated into a :class:`BBox`.
+
+    Boxes given in 0-360 longitudes are moved to [-180, 180]; a box that crosses the
+    antimeridian is refused, because the metric frame and the grids here need one
+    increasing longitude axis.
+    """
+    if isinstance(value, str):
+        try:
+            value = [float(p) for p in value.split(",")]
+        except ValueError:
+            raise InvalidInput(field, f"expected LON_MIN,LAT_MIN,LON_MAX,LAT_MAX, got {value!r}") from None
+    if not isinstance(value, (list, tuple)) or len(value) != 4:
+        raise InvalidInput(field, "must be [lon_min, lat_min, lon_max, lat_max]")
+    lon_min, lat_min, lon_max, lat_max = (_finite(v, f"{field}[{i}]") for i, v in enumerate(value))
+    if not (-90.0 <= lat_min < lat_max <= 90.0):
+        raise InvalidInput(field, f"latitudes must satisfy -90 <= lat_min < lat_max <= 90 (got {lat_min:g}, {lat_max:g})")
+    if not (-180.0 <= lon_min <= 360.0 and -180.0 <= lon_max <= 360.0):
+        raise InvalidInput(field, f"longitudes must lie in [-180, 360] (got {lon_min:g}, {lon_max:g})")
+    if lon_min >= lon_max:
+        raise InvalidInput(field, f"lon_min must be below lon_max (no boxes across the antimeridian; got {lon_min:g}, {lon_max:g})")
+    if lon_max > 180.0:
+        if lon_min < 180.0:
+            raise InvalidInput(field, "the box crosses the antimeridian (180 degrees), which is not supported")
+        lon_min, lon_max = lon_min - 360.0, lon_max - 360.0
+    return BBox(lon_min, lat_min, lon_max, lat_max)
+
+
+def lonlat_to_xy(frame: GeoFrame, lonlat: Any, field: str, many: bool = False) -> FloatArray:
+    """Validate one ``[lon, lat]`` pair (or, with ``many``, a list of them) and map to (n, 2) m."""
+    if isinstance(lonlat, np.ndarray):
+        lonlat = lonlat.tolist()
+    if many and not isinstance(lonlat, (list, tuple)):
+        raise InvalidInput(field, "must be a list of [lon, lat] pairs")
+    pairs = lonlat if many else [lonlat]
+    out = np.empty((len(pairs), 2))
+    for i, pair in enumerate(pairs):
+        name = f"{field}[{i}]" if many else field
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            raise InvalidInput(name, "must be a [lon, lat] pair")
+        lon, lat = _finite(pair[0], name), _finite(pair[1], name)
+        if not -90.0 <= lat <= 90.0:
+            raise InvalidInput(name, f"latitude {lat:g} is outside [-90, 90]")
+        # The wrapped longitude nearest the frame's centre, so 0-360 input lands in the box.
+        out[i] = (frame.lon0 + wrap_lon(lon - frame.lon0), lat)
+    return frame.to_xy(out)
+
+
+def xy_to_lonlat(frame: GeoFrame, xy: FloatArray) -> FloatArray:
+    """(n, 2) m -> (n, 2) degrees, longitudes in [-180, 180)."""
+    lonlat = frame.to_lonlat(xy)
+    lonlat[:, 0] = (lonlat[:, 0] + 180.0) % 360.0 - 180.0
+    return lonlat
+
+
+def _ring(frame: GeoFrame, ring: Any, field: str) -> Polygon:
+    if not isinstance(ring, (list, tuple)) or len(ring) < 4:
+        raise InvalidInput(field, "a linear ring needs at least 4 positions (closed: first == last)")
+    positions = []
+    for i, pos in enumerate(ring):
+        if not isinstance(pos, (list, tuple)) or len(pos) < 2:
+            raise InvalidInput(f"{field}[{i}]", "a position is [lon, lat] (an altitude may follow)")
+        positions.append((pos[0], pos[1]))
+    if [_finite(v, field) for v in positions[0]] != [_finite(v, field) for v in positions[-1]]:
+        raise InvalidInput(field, "a linear ring must be closed (its first and last positions equal)")
+    return validate_polygon(field, lonlat_to_xy(frame, positions, field, many=True))
+
+
+def _polygon(frame: GeoFrame, coordinates: Any, field: str) -> Polygon:
+    if not isinstance(coordinates, (list, tuple)) or not coordinates:
+        raise InvalidInput(field, "a Polygon's coordinates are a list of linear rings")
+    if len(coordinates) > 1:
+        raise InvalidInput(f"{field}[1]", "polygons with holes are not supported; give the water inside as a separate region")
+    return _ring(frame, coordinates[0], f"{field}[0]")
+
+
+def _geometry(frame: GeoFrame, geometry: Any, field: str) -> list[Polygon]:
+    if not isinstance(geometry, dict):
+        raise InvalidInput(field, "must be a GeoJSON object")
+    kind = geometry.get("type")
+    if kind == "Polygon":
+        return [_polygon(frame, geometry.get("coordinates"), f"{field}.coordinates")]
+    if kind == "MultiPolygon":
+        coords = geometry.get("coordinates")
+        if not isinstance(coords, (list, tuple)):
+            raise InvalidInput(f"{field}.coordinates", "a MultiPolygon's coordinates are a list of polygons")
+        return [_polygon(frame, c, f"{field}.coordinates[{i}]") for i, c in enumerate(coords)]
+    if kind == "GeometryCollection":
+        members = geometry.get("geometries")
+        if not isinstance(members, list):
+            raise InvalidInput(f"{field}.geometries", "must be a list of geometries")
+        return [p for i, g in enumerate(members) for p in _geometry(frame, g, f"{field}.geometries[{i}]")]
+    if kind == "Feature":
+        if geometry.get("geometry") is None:
+            return []  # a Feature without geometry (RFC 7946 allows null) blocks nothing
+        return _geometry(frame, geometry["geometry"], f"{field}.geometry")
+    if kind == "FeatureCollection":
+        features = geometry.get("features")
+        if not isinstance(features, list):
+            raise InvalidInput(f"{field}.features", "must be a list of Features")
+        out = []
+        for i, feature in enumerate(features):
+            if not isinstance(feature, dict) or feature.get("type") != "Feature":
+                raise InvalidInput(f"{field}.features[{i}]", "must be a GeoJSON Feature")
+            out += _geometry(frame, feature, f"{field}.features[{i}]")
+        return out
+    raise InvalidInput(f"{field}.type", f"unsupported GeoJSON type {kind!r}; use Polygon, MultiPolygon, Feature or FeatureCollection")
+
+
+def geojson_obstacles(geojson: Any, frame: GeoFrame, field: str = "obstacles") -> tuple[Polygon, ...]:
+    """GeoJSON obstacles in lon/lat (RFC 7946 order) -> simple polygons (k, 2) m in ``frame``."""
+    return tuple(_geometry(frame, geojson, field))
+
+
+def field_frame(flow: FlowField) -> GeoFrame | None:
+    """The geographic frame of a field, or None for a synthetic (metre) field."""
+    return flow.geo if isinstance(flow, GriddedField) else None
+
+
+def with_lonlat(paths: list[PathResult], flow: FlowField) -> list[PathResult]:
+    """Add ``lonlat`` (every point) and ``start_lonlat`` to each path's JSON when ``flow`` is geographic."""
+    frame = field_frame(flow)
+    if frame is None:
+        return paths
+    for path in paths:
+        lonlat = xy_to_lonlat(frame, np.asarray(path.points, dtype=np.float64).reshape(-1, 2))
+        path.extra["lonlat"] = [[round(float(lon), 6), round(float(lat), 6)] for lon, lat in lonlat]
+        start = xy_to_lonlat(frame, np.asarray([path.start]))[0]
+        path.extra["start_lonlat"] = [round(float(start[0]), 6), round(float(start[1]), 6)]
+    return paths
+
+
+def resolve_geographic_keys(data: Any) -> Any:
+    """Rewrite a scenario's ``goal_lonlat``, ``starts_lonlat`` and ``obstacles_geojson`` into metres.
+
+    The frame is the one the field uses: the centre of ``field.bbox``. The metre keys and the
+    lon/lat keys are exclusive (``goal`` or ``goal_lonlat``, ``starts`` or ``starts_lonlat``),
+    so a scenario has one source of truth; GeoJSON obstacles are appended to ``obstacles``.
+    Documents without these keys are returned unchanged.
+    """
+    keys = ("goal_lonlat", "starts_lonlat", "obstacles_geojson")
+    if not isinstance(data, dict) or not any(k in data for k in keys):
+        return data
+    spec = data.get("field")
+    if not isinstance(spec, dict) or "bbox" not in spec:
+        raise InvalidInput("scenario.field.bbox", "lon/lat goals, starts and obstacles need a geographic field with a bbox")
+    frame = parse_bbox(spec["bbox"], "scenario.field.bbox").frame
+    out = dict(data)
+    for geo_key, xy_key in (("goal_lonlat", "goal"), ("starts_lonlat", "starts")):
+        if geo_key not in out:
+            continue
+        if xy_key in out:
+            raise InvalidInput(f"scenario.{geo_key}", f"give either {xy_key} (m) or {geo_key} (degrees), not both")
+        many = geo_key == "starts_lonlat"
+        xy = lonlat_to_xy(frame, out.pop(geo_key), f"scenario.{geo_key}", many=many)
+        out[xy_key] = xy.tolist() if many else xy[0].tolist()
+    if "obstacles_geojson" in out:
+        polygons = geojson_obstacles(out.pop("obstacles_geojson"), frame, "scenario.obstacles_geojson")
+        existing = out.get("obstacles", [])
+        if not isinstance(existing, list):
+            raise InvalidInput("scenario.obstacles", "must be a list of polygons")
+        out["obstacles"] = [*existing, *(p.tolist() for p in polygons)]
+    return out
