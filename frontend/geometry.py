@@ -132,19 +132,15 @@ def speed_image(grid: FieldGrid, vmax: float | None = None, land_rgb: tuple[int,
 
 
 def nice_ticks(lo: float, hi: float, target: int = 5) -> list[float]:
-    """Round tick values (1, 2, 5 x 10^k steps) covering [lo, hi] with about ``target`` ticks."""
+    """Round tick values (1, 2, 2.5, 5 x 10^k steps) covering [lo, hi] with about ``target`` ticks."""
     if not hi > lo:
         return [lo]
-    raw = (hi - lo) / max(target - 1, 1)
+    raw = (hi - lo) / max(target, 1)
     mag = 10.0 ** math.floor(math.log10(raw))
-    step = next(m * mag for m in (1.0, 2.0, 5.0, 10.0) if m * mag >= raw * 0.999)
-    first = math.ceil(lo / step - 1e-9) * step
-    ticks = []
-    t = first
-    while t <= hi + step * 1e-9:
-        ticks.append(round(t, 12))
-        t += step
-    return ticks
+    step = next(m * mag for m in (1.0, 2.0, 2.5, 5.0, 10.0) if m * mag >= raw * 0.999)
+    first = math.ceil(lo / step - 1e-9)
+    last = math.floor(hi / step + 1e-9)
+    return [round(k * step, 12) for k in range(first, last + 1)]
 
 
 def colorbar_html(vmax: float, units: str = "m/s", name: str = COLORMAP) -> str:
@@ -251,9 +247,7 @@ def triangulate_polygon(vertices: Any) -> NDArray[np.uint32]:
             i, j, m = idx[k - 1], idx[k], idx[(k + 1) % n]
             if cross(i, j, m) <= 1e-15:
                 continue  # reflex or degenerate corner: not an ear
-            inside = any(
-                cross(i, j, p) >= 0 and cross(j, m, p) >= 0 and cross(m, i, p) >= 0 for p in idx if p not in (i, j, m)
-            )
+            inside = any(cross(i, j, p) >= 0 and cross(j, m, p) >= 0 and cross(m, i, p) >= 0 for p in idx if p not in (i, j, m))
             if not inside:
                 faces.append((i, j, m))
                 idx.pop(k)
@@ -262,8 +256,6 @@ def triangulate_polygon(vertices: Any) -> NDArray[np.uint32]:
             break  # numerically stuck (near-degenerate input): fan the rest
     faces.extend((idx[0], idx[k], idx[k + 1]) for k in range(1, len(idx) - 1))
     return np.asarray(faces, dtype=np.uint32).reshape(-1, 3)
-
-
 
 
 def _walls(ring: FloatArray, z0: float, z1: float) -> Mesh:
