@@ -1,0 +1,428 @@
+"""CMEMS snapshots: fetch with ``copernicusmarine.open_dataset``, cache as NetCDF, load as a field.
+
+``fetch_cmems`` never prompts and never hangs: credentials are resolved here (arguments, the
+toolbox's environment variables, its credentials file, ``~/.netrc``) and always passed
+explicitly, so the toolbox's interactive prompt is unreachable; the toolbox's HTTP retries
+are turned down before it is imported; and the whole call (authentication, catalogue, chunk
+reads) runs in a daemon thread with a deadline. Offline it fails in well under a second with
+``ServiceUnavailable("cmems_unreachable")``.
+
+The cache is keyed by dataset, version, the box snapped outward to the 1/12 degree grid, the
+time rounded to the dataset's step, the depth and the variables; a file is validated (time
+within a step, region covered, some water, size cap) before it is written atomically, so a
+key present on disk is complete and is never downloaded again.
+
+Importing this module registers the ``"netcdf"`` scenario field loader.
+"""
+
+from __future__ import annotations
+
+import base64
+import configparser
+import contextlib
+import fcntl
+import hashlib
+import json
+import math
+import netrc
+import os
+import re
+import tempfile
+import threading
+import time as clock
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+import xarray as xr
+
+from app.domain.cmems_errors import (
+    CREDENTIALS_HELP,
+    CREDENTIALS_INVALID,
+    CREDENTIALS_MISSING,
+    DATASET_UPDATING,
+    FAILED,
+    TIMEOUT,
+    UNREACHABLE,
+    ServiceUnavailable,
+)
+from app.domain.errors import FlowRouteError, InvalidInput
+from app.domain.experiments import field_loaders
+from app.domain.fields.base import FlowField
+from app.domain.fields.netcdf import DEFAULT_MAX_CELLS, ImportedField, from_dataset, open_current_file, parse_time
+from app.domain.geo import BBox, parse_bbox
+
+DEFAULT_DATASET = "cmems_mod_glo_phy_anfc_0.083deg_PT1H-m"
+"""Global physics analysis/forecast, hourly mean surface fields, 1/12 deg (the paper's Exp 5)."""
+GRID_STEP = 1.0 / 12.0
+"""The GLO12 grid: longitudes -180 + k/12, latitudes -80 + k/12 (degrees)."""
+GRID_ORIGIN = (-180.0, -80.0)
+SURFACE_DEPTH = 0.49402499198913574
+"""The first GLO12 level (m); asking min = max = this selects the surface."""
+DEFAULT_DEADLINE_S = 120.0
+CACHE_SCHEMA = 1
+"""Bump when the cached file layout changes, so old files are not served as hits."""
+_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
+_CREDIT = "E.U. Copernicus Marine Service Information (CMEMS)"
+
+
+def _dataset_step(dataset_id: str) -> tuple[str, int]:
+    """The time step the id declares: ('hour', n) for PTnH, ('day', n) for PnD, ('month', n) for PnM."""
+    if match := re.search(r"_PT(\d+)H(?:-|$)", dataset_id):
+        return "hour", int(match.group(1))
+    if match := re.search(r"_P(\d+)D(?:-|$)", dataset_id):
+        return "day", int(match.group(1))
+    if match := re.search(r"_P(\d+)M(?:-|$)", dataset_id):
+        return "month", int(match.group(1))
+    return "hour", 1
+
+
+def _round_time(dataset_id: str, t: datetime) -> datetime:
+    """The time a request is fetched (and keyed) at: the nearest step boundary of the dataset."""
+    unit, n = _dataset_step(dataset_id)
+    if unit == "month":
+        return datetime(t.year, t.month, 1)
+    seconds = 3600 * n if unit == "hour" else 86400 * n
+    epoch = datetime(1970, 1, 1)
+    return epoch + timedelta(seconds=round((t - epoch).total_seconds() / seconds) * seconds)
+
+
+def time_tolerance(dataset_id: str) -> timedelta:
+    """How far the served step may be from the requested time: one step of the dataset."""
+    unit, n = _dataset_step(dataset_id)
+    return timedelta(hours=n) if unit == "hour" else timedelta(days=n if unit == "day" else 31 * n)
+
+
+def _snap(value: float, origin: float, up: bool) -> float:
+    k = (value - origin) / GRID_STEP
+    k = math.ceil(k - 1e-6) if up else math.floor(k + 1e-6)
+    return round(origin + k * GRID_STEP, 6)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CmemsRequest:
+    """One CMEMS snapshot: region, time, depth (None = surface), dataset and variables."""
+
+    bbox: BBox
+    time: datetime
+    dataset_id: str = DEFAULT_DATASET
+    dataset_version: str | None = None
+    depth: float | None = None
+    variables: tuple[str, ...] = ("uo", "vo")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bbox", self.bbox if isinstance(self.bbox, BBox) else parse_bbox(self.bbox))
+        object.__setattr__(self, "time", parse_time(self.time))
+        if not isinstance(self.dataset_id, str) or not _ID_PATTERN.match(self.dataset_id):
+            raise InvalidInput("dataset_id", "must be a CMEMS dataset id such as cmems_mod_glo_phy_anfc_0.083deg_PT1H-m")
+        if self.dataset_version is not None and not _ID_PATTERN.match(self.dataset_version):
+            raise InvalidInput("dataset_version", "must be a version label such as 202406")
+        if self.depth is not None and (isinstance(self.depth, bool) or not math.isfinite(self.depth) or self.depth < 0):
+            raise InvalidInput("depth", "must be a finite depth in metres (positive down)")
+        names = tuple(self.variables)
+        if len(names) < 2 or not all(isinstance(v, str) and _ID_PATTERN.match(v) for v in names):
+            raise InvalidInput("variables", "must name the eastward and northward components, e.g. [\"uo\", \"vo\"]")
+        object.__setattr__(self, "variables", names)
+
+    @property
+    def snapped_bbox(self) -> BBox:
+        """The box grown outward to the 1/12 degree grid: near-identical boxes share one file."""
+        lon0, lat0 = GRID_ORIGIN
+        b = self.bbox
+        return BBox(
+            _snap(b.lon_min, lon0, False), _snap(b.lat_min, lat0, False), _snap(b.lon_max, lon0, True), _snap(b.lat_max, lat0, True)
+        )
+
+    @property
+    def fetch_time(self) -> datetime:
+        return _round_time(self.dataset_id, self.time)
+
+    def key_fields(self) -> dict[str, Any]:
+        return {
+            "schema": CACHE_SCHEMA,
+            "dataset_id": self.dataset_id,
+            "dataset_version": self.dataset_version or "default",
+            "bbox": self.snapped_bbox.to_list(),
+            "time": self.fetch_time.strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "depth": "surface" if self.depth is None else round(float(self.depth), 3),
+            "variables": sorted(self.variables),
+        }
+
+    @property
+    def cache_key(self) -> str:
+        """sha256 (first 32 hex digits) of the canonical JSON of ``key_fields``."""
+        canonical = json.dumps(self.key_fields(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()[:32]
+
+    def cache_path(self, cache_dir: Path) -> Path:
+        return Path(cache_dir) / "cmems" / self.dataset_id / (self.dataset_version or "default") / f"{self.cache_key}.nc"
+
+    def estimated_nodes(self) -> int:
+        b = self.snapped_bbox
+        return (round((b.lon_max - b.lon_min) / GRID_STEP) + 1) * (round((b.lat_max - b.lat_min) / GRID_STEP) + 1)
+
+
+def _credentials_file_values(path: Path) -> tuple[str | None, str | None]:
+    """username/password from the toolbox's file (base64 of an ini with a [credentials] section)."""
+    try:
+        text = base64.standard_b64decode(path.read_bytes()).decode("utf8")
+        config = configparser.RawConfigParser()
+        config.read_string(text)
+        return config.get("credentials", "username", fallback=None), config.get("credentials", "password", fallback=None)
+    except (OSError, ValueError, configparser.Error) as exc:
+        raise ServiceUnavailable(CREDENTIALS_MISSING, f"cannot read the credentials file {path} ({exc}); {CREDENTIALS_HELP}") from None
+
+
+def resolve_credentials(username: str | None = None, password: str | None = None, credentials_file: Path | None = None) -> tuple[str, str]:
+    """The CMEMS username/password, in the toolbox's order, or ``ServiceUnavailable`` saying what to set.
+
+    Arguments, then ``COPERNICUSMARINE_SERVICE_USERNAME``/``_PASSWORD`` (read now, not at the
+    toolbox's import), then ``credentials_file`` or the default credentials file, then
+    ``~/.netrc`` (machine ``auth.marine.copernicus.eu``).
+    """
+    user = username or os.environ.get("COPERNICUSMARINE_SERVICE_USERNAME") or os.environ.get("COPERNICUS_MARINE_SERVICE_USERNAME")
+    secret = password or os.environ.get("COPERNICUSMARINE_SERVICE_PASSWORD") or os.environ.get("COPERNICUS_MARINE_SERVICE_PASSWORD")
+    if user and secret:
+        return user, secret
+    directory = Path(os.environ.get("COPERNICUSMARINE_CREDENTIALS_DIRECTORY") or Path.home() / ".copernicusmarine")
+    file = Path(credentials_file) if credentials_file else directory / ".copernicusmarine-credentials"
+    if credentials_file and not file.is_file():
+        raise ServiceUnavailable(CREDENTIALS_MISSING, f"the credentials file {file} does not exist; {CREDENTIALS_HELP}")
+    if file.is_file():
+        file_user, file_secret = _credentials_file_values(file)
+        user, secret = user or file_user, secret or file_secret
+    netrc_path = Path.home() / ".netrc"
+    if not (user and secret) and netrc_path.is_file():
+        with contextlib.suppress(OSError, netrc.NetrcParseError):
+            entry = netrc.netrc(str(netrc_path)).authenticators("auth.marine.copernicus.eu")
+            if entry:
+                user, secret = user or entry[0], secret or entry[2]
+    if not (user and secret):
+        raise ServiceUnavailable(CREDENTIALS_MISSING, f"CMEMS credentials are not configured: {CREDENTIALS_HELP}")
+    return user, secret
+
+
+def _toolbox() -> Any:
+    """Import the toolbox with its HTTP retries and timeout turned down (they are read at import)."""
+    os.environ.setdefault("COPERNICUSMARINE_HTTPS_RETRIES", "1")
+    os.environ.setdefault("COPERNICUSMARINE_HTTPS_TIMEOUT", "10")
+    import copernicusmarine
+
+    return copernicusmarine
+
+
+def _translate(exc: BaseException, toolbox: Any) -> FlowRouteError:
+    """A toolbox / network exception as a typed domain error (see ``cmems_errors``)."""
+    if isinstance(exc, FlowRouteError):
+        return exc
+    message = str(exc) or type(exc).__name__
+    if isinstance(exc, toolbox.InvalidUsernameOrPassword):
+        return ServiceUnavailable(CREDENTIALS_INVALID, f"CMEMS rejected the username/password ({message}); {CREDENTIALS_HELP}")
+    if isinstance(exc, toolbox.CredentialsCannotBeNone):
+        return ServiceUnavailable(CREDENTIALS_MISSING, f"CMEMS credentials are not configured: {CREDENTIALS_HELP}")
+    if isinstance(exc, toolbox.DatasetUpdating):
+        return ServiceUnavailable(DATASET_UPDATING, f"the dataset is being updated by CMEMS; retry later ({message})", retry_after=600)
+    if isinstance(exc, (toolbox.DatasetNotFound, toolbox.ProductNotFound, KeyError)):
+        return InvalidInput("dataset_id", f"not found in the CMEMS catalogue ({message})")
+    if isinstance(exc, (toolbox.DatasetVersionNotFound, toolbox.DatasetVersionPartNotFound)):
+        return InvalidInput("dataset_version", f"not found for this dataset ({message})")
+    if isinstance(exc, toolbox.VariableDoesNotExistInTheDataset):
+        return InvalidInput("variables", message)
+    if isinstance(exc, toolbox.WrongDatetimeFormat):
+        return InvalidInput("time", message)
+    if isinstance(exc, toolbox.CoordinatesOutOfDatasetBounds):
+        lowered = message.lower()
+        field = "time" if "time" in lowered else "depth" if "depth" in lowered or "elevation" in lowered else "bbox"
+        return InvalidInput(field, f"outside the dataset ({message})")
+    network = type(exc).__module__.split(".")[0] in ("requests", "urllib3", "botocore", "aiohttp")
+    if network or isinstance(exc, (toolbox.CouldNotConnectToAuthenticationSystem, OSError)):
+        reason = f"the Copernicus Marine service could not be reached ({type(exc).__name__}: {message})"
+        return ServiceUnavailable(UNREACHABLE, reason, retry_after=60)
+    return ServiceUnavailable(FAILED, f"the copernicusmarine toolbox failed ({type(exc).__name__}: {message})")
+
+
+def _with_deadline(work: Any, deadline_s: float, what: str) -> Any:
+    """Run ``work()`` in a daemon thread; past ``deadline_s`` give up (the thread is abandoned)."""
+    outcome: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            outcome["value"] = work()
+        except BaseException as exc:  # handed back to the caller's thread below
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=target, name=f"cmems-{what}", daemon=True)
+    thread.start()
+    thread.join(deadline_s)
+    if thread.is_alive():
+        raise ServiceUnavailable(TIMEOUT, f"the CMEMS fetch did not finish within {deadline_s:g} s; retry later", retry_after=60)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome.get("value")
+
+
+@contextlib.contextmanager
+def _key_lock(path: Path, deadline_s: float) -> Iterator[None]:
+    """An exclusive lock per cache key across threads and processes: one download per key."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_suffix(".lock"), "a") as handle:
+        give_up = clock.monotonic() + deadline_s
+        while True:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if clock.monotonic() > give_up:
+                    reason = "another fetch of the same snapshot is still running; retry later"
+                    raise ServiceUnavailable(TIMEOUT, reason, retry_after=30) from None
+                clock.sleep(0.05)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _write_atomic(ds: xr.Dataset, path: Path) -> None:
+    """Write NetCDF to a temporary file beside ``path``, fsync, then ``os.replace`` it in."""
+    for var in ds.variables.values():
+        var.encoding.clear()
+    encoding: dict[str, dict[str, Any]] = {
+        str(name): {"dtype": "float32", "_FillValue": np.float32(np.nan), "zlib": True, "complevel": 4} for name in ds.data_vars
+    }
+    if "time" in ds.coords:
+        encoding["time"] = {"units": "hours since 1950-01-01", "calendar": "gregorian", "dtype": "float64"}
+    fd, tmp = tempfile.mkstemp(prefix=path.stem, suffix=".nc.tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
+        with open(tmp, "rb+") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def fetch_cmems(
+    request: CmemsRequest,
+    cache_dir: Path,
+    username: str | None = None,
+    password: str | None = None,
+    credentials_file: Path | None = None,
+    deadline_s: float = DEFAULT_DEADLINE_S,
+    max_cells: int = DEFAULT_MAX_CELLS,
+) -> Path:
+    """The cached NetCDF of ``request``, downloading it once (see the module docstring).
+
+    Raises ``InvalidInput`` (bbox, time, depth, dataset_id, dataset_version, variables) for a
+    request CMEMS cannot serve, ``ServiceUnavailable`` when the service cannot be used now.
+    """
+    path = request.cache_path(cache_dir)
+    if path.is_file():
+        return path
+    nodes = request.estimated_nodes()
+    if nodes > max_cells:
+        raise InvalidInput("bbox", f"the region has about {nodes} grid nodes over the limit of {max_cells}; use a smaller box")
+    if request.dataset_id.startswith("cmems_mod_glo_") and request.bbox.lat_min < GRID_ORIGIN[1]:
+        raise InvalidInput("bbox", f"latitude {request.bbox.lat_min:g} is outside the dataset (it covers -80 .. 90)")
+    user, secret = resolve_credentials(username, password, credentials_file)
+    started = clock.monotonic()
+    with _key_lock(path, deadline_s):
+        if path.is_file():  # fetched by another worker while this one waited
+            return path
+        toolbox = _toolbox()
+        box = request.snapped_bbox
+        depth = SURFACE_DEPTH if request.depth is None else float(request.depth)
+        when = request.fetch_time.replace(tzinfo=UTC)
+
+        def download() -> xr.Dataset | None:
+            ds = toolbox.open_dataset(
+                dataset_id=request.dataset_id,
+                dataset_version=request.dataset_version,
+                variables=list(request.variables),
+                minimum_longitude=box.lon_min,
+                maximum_longitude=box.lon_max,
+                minimum_latitude=box.lat_min,
+                maximum_latitude=box.lat_max,
+                minimum_depth=depth,
+                maximum_depth=depth,
+                start_datetime=when,
+                end_datetime=when,
+                coordinates_selection_method="outside",
+                username=user,
+                password=secret,
+            )
+            return None if ds is None else ds.load()
+
+        remaining = max(0.1, deadline_s - (clock.monotonic() - started))
+        try:
+            ds = _with_deadline(download, remaining, request.cache_key[:8])
+        except (Exception, SystemExit) as exc:
+            raise _translate(exc, toolbox) from exc
+        if ds is None:  # the toolbox swallowed its own prompt's abort
+            raise ServiceUnavailable(CREDENTIALS_MISSING, f"CMEMS credentials are not configured: {CREDENTIALS_HELP}")
+        # Validate with the import pipeline before caching: time within a step, box covered, water, size.
+        from_dataset(ds, request.bbox, request.time, request.depth, max_cells, request.dataset_id, time_tolerance(request.dataset_id))
+        ds.attrs.update(
+            {
+                "flowroute_dataset_id": request.dataset_id,
+                "flowroute_dataset_version": request.dataset_version or "default",
+                "flowroute_cache_key": request.cache_key,
+                "flowroute_request": json.dumps(request.key_fields(), sort_keys=True),
+                "flowroute_fetched_at": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+                "credit": str(ds.attrs.get("credit", _CREDIT)),
+            }
+        )
+        _write_atomic(ds, path)
+    return path
+
+
+def load_cmems_field(
+    request: CmemsRequest,
+    cache_dir: Path,
+    username: str | None = None,
+    password: str | None = None,
+    credentials_file: Path | None = None,
+    deadline_s: float = DEFAULT_DEADLINE_S,
+    max_cells: int = DEFAULT_MAX_CELLS,
+) -> tuple[ImportedField, Path]:
+    """``fetch_cmems`` then import the cached file cut to the request's box: (field + metadata, path)."""
+    path = fetch_cmems(request, cache_dir, username, password, credentials_file, deadline_s, max_cells)
+    imported = open_current_file(path, request.bbox, request.time, request.depth, max_cells, time_tolerance(request.dataset_id))
+    meta = replace(imported.metadata, source=f"cmems:{request.dataset_id}")
+    return ImportedField(imported.field, meta), path
+
+
+def scenario_field(spec: dict[str, Any], base_dir: Path) -> FlowField:
+    """Scenario loader for ``"field": {"netcdf": FILE, "bbox": [...], "time": ..., "depth": ...}``.
+
+    ``FILE`` is relative to the scenario file; errors name ``scenario.field.<key>``.
+    """
+    names = {"file": "netcdf"}
+    raw_path = spec.get("netcdf")
+    if not isinstance(raw_path, str) or not raw_path:
+        raise InvalidInput("scenario.field.netcdf", "must be the path of a NetCDF file (relative to the scenario)")
+    if "bbox" not in spec:
+        raise InvalidInput("scenario.field.bbox", "missing: [lon_min, lat_min, lon_max, lat_max]")
+    unknown = sorted(set(spec) - {"netcdf", "bbox", "time", "depth", "max_cells"})
+    if unknown:
+        raise InvalidInput(f"scenario.field.{unknown[0]}", "unknown key; known: netcdf, bbox, time, depth, max_cells")
+    try:
+        depth = spec.get("depth")
+        if depth is not None and (isinstance(depth, bool) or not isinstance(depth, (int, float))):
+            raise InvalidInput("depth", "must be a number (m)")
+        max_cells = spec.get("max_cells", DEFAULT_MAX_CELLS)
+        if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 4:
+            raise InvalidInput("max_cells", "must be an integer of at least 4")
+        imported = open_current_file((Path(base_dir) / raw_path).resolve(), spec["bbox"], spec.get("time"), depth, max_cells)
+    except InvalidInput as exc:
+        raise InvalidInput(f"scenario.field.{names.get(exc.field, exc.field)}", exc.reason) from None
+    # GriddedField is a FlowField; the cast only bridges the Protocol's settable ``bounds``.
+    return cast("FlowField", imported.field)
+
+
+field_loaders["netcdf"] = scenario_field
