@@ -15,11 +15,18 @@ REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
 
 
-def uniform_field(u: float, v: float, bounds: Bounds = Bounds(0, 40, 0, 30), spacing: float = 1.0) -> GriddedField:
-    """A gridded field with the same current everywhere."""
+def uniform_field(u: float, v: float, bounds: Bounds = Bounds(0, 40, 0, 30), spacing: float = 1.0, corner_speed: float | None = None) -> GriddedField:
+    """A gridded field with the same current everywhere (optionally one faster corner node).
+
+    The fast corner raises ``V_fm`` and with it the blocked-step penalty ``(2 V_fm)^2 dt``: in a
+    weak uniform current hugging a wall would otherwise be the cheapest thing to do.
+    """
     x = np.arange(bounds.x_min, bounds.x_max + spacing / 2, spacing)
     y = np.arange(bounds.y_min, bounds.y_max + spacing / 2, spacing)
-    return GriddedField(x, y, np.full((y.size, x.size), u), np.full((y.size, x.size), v))
+    uu = np.full((y.size, x.size), u)
+    if corner_speed is not None:
+        uu[-1, 0] = corner_speed
+    return GriddedField(x, y, uu, np.full((y.size, x.size), v))
 
 
 @pytest.fixture
@@ -34,7 +41,14 @@ def exp2_path() -> Path:
 
 @pytest.fixture
 def corridor_world() -> World:
-    """A 30 x 12 m still-water corridor with a wall in the middle leaving a gap at the top."""
-    field = uniform_field(0.0, 0.0, Bounds(0, 30, 0, 12))
+    """A 30 x 12 m corridor with a gentle eastward current and a wall leaving a gap at the top."""
+    field = uniform_field(0.2, 0.0, Bounds(0, 30, 0, 12), corner_speed=0.9)
     wall = np.array([[14.0, -1.0], [16.0, -1.0], [16.0, 8.0], [14.0, 8.0]])
-    return World(field, (27.0, 3.0), Vessel(speed=1.0, step_length=1.5), (wall,), max_steps=100)
+    return World(field, (27.0, 3.0), Vessel(speed=1.0, step_length=1.5), (wall,), max_steps=60)
+
+
+@pytest.fixture
+def channel_world() -> World:
+    """A straight 36 x 6 m channel with a 0.2 m/s following current: goal at the far end."""
+    field = uniform_field(0.2, 0.0, Bounds(0, 36, 0, 6), corner_speed=0.9)
+    return World(field, (33.0, 3.0), Vessel(speed=1.0, step_length=1.5), max_steps=60)
