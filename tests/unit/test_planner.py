@@ -1,0 +1,90 @@
+"""The full-knowledge planner against optima known in closed form and the calibration notes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.domain.algorithms.planner import Planner, lattice_offsets
+from app.domain.experiments import load_scenario
+from app.domain.navigation.obstacles import points_in_polygon, validate_polygon
+from app.domain.navigation.vessel import Vessel
+from app.domain.navigation.world import World
+from tests.conftest import SCENARIOS, uniform_field
+
+
+def straight_effort_to_disc(start: np.ndarray, goal: np.ndarray, radius: float, c: np.ndarray, speed: float = 1.0) -> float:
+    """Best straight route to the goal disc in a uniform current c (beta = 2, kappa = 1).
+
+    Along a straight segment of length L to P: E = L (V + |c|^2 / V) - 2 c . (P - A); in a uniform
+    current the straight line is optimal for a fixed end point, so minimise over P on the circle.
+    """
+    angles = np.linspace(0, 2 * np.pi, 20001)
+    ends = goal + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+    lengths = np.hypot(*(ends - start).T)
+    efforts = lengths * (speed + c @ c / speed) - 2 * (ends - start) @ c
+    return float(efforts.min())
+
+
+def test_32_headings() -> None:
+    offsets = lattice_offsets(3)
+    assert len(offsets) == 32
+    angles = np.sort(np.arctan2(offsets[:, 1], offsets[:, 0]))
+    assert np.max(np.diff(angles)) < 2 * np.pi / 16  # finer than the vessel's 16 headings
+
+
+@pytest.mark.parametrize("current", [(0.0, 0.0), (0.4, 0.1), (-0.3, 0.5)])
+def test_uniform_current_optimum(current: tuple[float, float]) -> None:
+    c = np.array(current)
+    world = World(uniform_field(*current), (35.0, 25.0), Vessel(step_length=3.0))
+    start = np.array([4.3, 3.7])
+    route = Planner(world).route(start)
+    best = straight_effort_to_disc(start, np.array([35.0, 25.0]), 3.0, c)
+    assert route.reached
+    assert route.effort >= best * 0.999  # nothing beats the optimum
+    assert route.effort == pytest.approx(best, rel=0.02)  # lattice within 2 %
+    assert math.hypot(route.points[-1, 0] - 35, route.points[-1, 1] - 25) <= 3.0
+    assert route.time == pytest.approx(route.distance / 1.0)
+
+
+def test_routes_avoid_obstacles() -> None:
+    island = validate_polygon("o", [[15, 0], [20, 0], [20, 22], [15, 22]])
+    world = World(uniform_field(0.0, 0.0), (35.0, 5.0), Vessel(step_length=3.0), (island,))
+    route = Planner(world).route(np.array([5.0, 5.0]))
+    assert route.reached
+    dense = np.vstack([np.linspace(a, b, 50) for a, b in zip(route.points[:-1], route.points[1:], strict=True)])
+    assert not points_in_polygon(dense, island).any()
+    assert route.points[:, 1].max() >= 22.0  # round the top of the wall
+    # Shortest way round: up to the corner (15, 22), over, and down to the goal disc.
+    assert route.distance == pytest.approx(math.hypot(10, 17) + 5 + math.hypot(15, 17) - 3, rel=0.03)
+
+
+def test_unreachable_goal_is_reported() -> None:
+    wall = validate_polygon("o", [[15, -1], [20, -1], [20, 31], [15, 31]])
+    world = World(uniform_field(0.0, 0.0), (35.0, 5.0), Vessel(step_length=3.0), (wall,))
+    route = Planner(world).route(np.array([5.0, 5.0]))
+    assert not route.reached and route.effort_ratio is None
+
+
+def test_exp1_matches_the_calibration_optimum() -> None:
+    """shared/notes/calibration.md: 0.5 m lattice, 32 headings, to the goal point: 52.9, 39.4, 39.3, 36.4."""
+    scenario = load_scenario(SCENARIOS / "paper-exp1.json")
+    world = World(scenario.flow, scenario.goal, scenario.vessel, goal_radius=0.3)
+    routes = Planner(world).routes(scenario.starts)
+    assert [r.effort for r in routes] == pytest.approx([52.9, 39.4, 39.3, 36.4], rel=0.03)
+    assert [r.time for r in routes] == pytest.approx([163.9, 174.5, 176.9, 86.7], rel=0.03)
+
+
+def test_exp2_routes_are_collision_free() -> None:
+    scenario = load_scenario(SCENARIOS / "paper-exp2.json")
+    routes = Planner(scenario.world).routes(scenario.starts)
+    assert all(r.reached for r in routes)
+    for r in routes:
+        dense = np.vstack([np.linspace(a, b, 30) for a, b in zip(r.points[:-1], r.points[1:], strict=True)])
+        for poly in scenario.polygons:
+            assert not points_in_polygon(dense, poly).any()
+    # The islands force detours: every route costs at least the obstacle-free optimum.
+    free = Planner(World(scenario.flow, scenario.goal, scenario.vessel)).routes(scenario.starts)
+    assert all(r.effort >= f.effort * 0.999 for r, f in zip(routes, free, strict=True))
