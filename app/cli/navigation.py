@@ -16,8 +16,10 @@ from app.domain.algorithms.policy import AnyPolicy, load_policy, save_policy
 from app.domain.algorithms.progress import Progress, ProgressCallback
 from app.domain.algorithms.training import Algorithm, train
 from app.domain.errors import InvalidInput
-from app.domain.experiments import Scenario, attach_effort_ratios, load_scenario, perturb_vortex, seed_statistics
+from app.domain.experiments import Scenario, attach_effort_ratios, load_scenario, perturb_vortex
+from app.domain.export import RouteFormat, render_routes
 from app.domain.fields.base import FloatArray
+from app.domain.geo import with_lonlat
 from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.rewards import Reward
 
@@ -51,7 +53,8 @@ def _progress_bar(total: int, label: str) -> tuple[ProgressCallback, tqdm]:  # t
 
 def _check_policy(policy: AnyPolicy, scenario: Scenario) -> None:
     if policy.bounds != scenario.flow.bounds:
-        raise InvalidInput("policy", f"trained on bounds {policy.bounds.to_dict()}, but the scenario's are {scenario.flow.bounds.to_dict()}")
+        trained, given = policy.bounds.to_dict(), scenario.flow.bounds.to_dict()
+        raise InvalidInput("policy", f"trained on bounds {trained}, but the scenario's are {given}")
 
 
 def _routes(scenario: Scenario, policy: AnyPolicy, starts: FloatArray, planner: Planner | None = None) -> list[PathResult]:
@@ -59,14 +62,15 @@ def _routes(scenario: Scenario, policy: AnyPolicy, starts: FloatArray, planner: 
     return attach_effort_ratios(paths, (planner or Planner(scenario.world)).routes(starts))
 
 
-def _emit(paths: list[PathResult], as_json: bool) -> None:
-    if as_json:
-        print(json.dumps([p.to_dict() for p in paths]))
+def _emit(paths: list[PathResult], fmt: str | None, scenario: Scenario, algorithm: str | None) -> None:
+    """A table for people, or a ``--format`` document (lon/lat added on geographic fields)."""
+    if fmt is not None:
+        print(render_routes(with_lonlat(paths, scenario.flow), fmt, algorithm)[0])
         return
     print(f"{'start':>16} {'reached':>7} {'steps':>5} {'effort':>9} {'time s':>8} {'dist m':>8} {'ratio':>6}")
     for p in paths:
         ratio = "-" if p.effort_ratio is None else f"{p.effort_ratio:.3f}"
-        print(f"{str(p.start):>16} {str(p.reached):>7} {p.steps:>5} {p.effort:>9.2f} {p.time:>8.1f} {p.distance:>8.1f} {ratio:>6}")
+        print(f"{p.start!s:>16} {p.reached!s:>7} {p.steps:>5} {p.effort:>9.2f} {p.time:>8.1f} {p.distance:>8.1f} {ratio:>6}")
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -102,13 +106,13 @@ def cmd_route(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
-    _emit(_routes(scenario, policy, _starts(scenario, args.start)), args.json)
+    _emit(_routes(scenario, policy, _starts(scenario, args.start)), args.format, scenario, policy.meta.get("algorithm"))
     return 0
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    _emit(Planner(scenario.world).routes(_starts(scenario, args.start)), args.json)
+    _emit(Planner(scenario.world).routes(_starts(scenario, args.start)), args.format, scenario, "planner")
     return 0
 
 
@@ -116,7 +120,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     scenario = perturb_vortex(load_scenario(args.scenario), args.move_vortex, args.percent)
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
-    _emit(_routes(scenario, policy, _starts(scenario, args.start)), args.json)
+    _emit(_routes(scenario, policy, _starts(scenario, args.start)), args.format, scenario, policy.meta.get("algorithm"))
     return 0
 
 
@@ -134,6 +138,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     else:
         print(report.to_markdown())
     return 0
+
+
+def _add_format(p: argparse.ArgumentParser) -> None:
+    formats = [f.value for f in RouteFormat]
+    p.add_argument("--format", choices=formats, help="print the routes as json, geojson or gpx (gpx: geographic fields only)")
+    p.add_argument("--json", dest="format", action="store_const", const=RouteFormat.JSON.value, help="alias of --format json")
 
 
 def register(sub: Any) -> None:
@@ -158,7 +168,7 @@ def register(sub: Any) -> None:
         p.add_argument("policy", type=Path)
         p.add_argument("--scenario", type=Path, required=True)
         p.add_argument("--start", type=_point_arg, action="append", help="X,Y (repeatable)")
-        p.add_argument("--json", action="store_true")
+        _add_format(p)
         if name == "evaluate":
             p.add_argument("--move-vortex", type=int, required=True, help="vortex number (1-based)")
             p.add_argument("--percent", type=float, required=True)
@@ -167,7 +177,7 @@ def register(sub: Any) -> None:
     p = sub.add_parser("plan", help="full-knowledge minimum-effort routes")
     p.add_argument("scenario", type=Path)
     p.add_argument("--start", type=_point_arg, action="append", help="X,Y (repeatable)")
-    p.add_argument("--json", action="store_true")
+    _add_format(p)
     p.set_defaults(handler=cmd_plan)
 
     p = sub.add_parser("experiment", help="train every combination and print the paper's tables")
