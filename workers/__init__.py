@@ -1,0 +1,1 @@
+"""Workers: claim jobs from the database queue, train on Ray, report progress, store results."""

@@ -1,0 +1,1 @@
+"""HTTP only: routes, dependencies, and the one place errors become status codes."""

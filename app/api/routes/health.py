@@ -1,0 +1,33 @@
+"""Liveness and readiness probes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+from fastapi.responses import JSONResponse
+from sqlalchemy import text
+
+from app.api.deps import SessionDep, SettingsDep
+from app.storage.queue import live_workers
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/healthz")
+def healthz() -> dict[str, str]:
+    """The process answers."""
+    return {"status": "ok"}
+
+
+@router.get("/readyz", responses={503: {"description": "database or worker pool unreachable"}})
+def readyz(session: SessionDep, settings: SettingsDep) -> Any:
+    """Ready when the database answers and at least one worker has a fresh heartbeat."""
+    try:
+        session.execute(text("SELECT 1"))
+        workers = live_workers(session, settings.stale_seconds)
+    except Exception as exc:
+        return JSONResponse(status_code=503, content={"status": "unavailable", "database": f"error: {type(exc).__name__}", "workers": 0})
+    if workers == 0:
+        return JSONResponse(status_code=503, content={"status": "unavailable", "database": "ok", "workers": 0})
+    return {"status": "ready", "database": "ok", "workers": workers}

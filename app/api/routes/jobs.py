@@ -1,0 +1,83 @@
+"""/v1/jobs: submit, list, read, cancel; curve, policy, paths, evaluations of a job."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Query, Response, status
+
+from app.api.deps import RoutesDep, SessionDep, SettingsDep
+from app.schemas.common import ListOf
+from app.schemas.jobs import CurveOut, JobCreate, JobPublic
+from app.schemas.paths import EvaluationOut, EvaluationRequest, PathsOut, PathsRequest
+from app.services import jobs as svc
+from app.services.errors import Conflict
+from app.storage.blobs import OCTET_STREAM, get_blob
+from app.storage.models import JobStatus
+
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+
+
+@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobPublic)
+def submit_job(body: JobCreate, session: SessionDep, settings: SettingsDep) -> Any:
+    """Queue a training job; answered only once the job row is committed."""
+    job = svc.submit_job(session, settings, body)
+    session.commit()
+    return svc.job_public(job)
+
+
+@router.get("", response_model=ListOf[JobPublic])
+def list_jobs(
+    session: SessionDep,
+    status: str | None = None,
+    field_id: str | None = None,
+    batch_id: str | None = None,
+    limit: int = Query(50, ge=1, le=500),
+    offset: int = Query(0, ge=0),
+) -> Any:
+    items, count = svc.list_jobs(session, status, field_id, batch_id, limit, offset)
+    return {"items": [svc.job_public(j) for j in items], "count": count}
+
+
+@router.get("/{job_id}", response_model=JobPublic)
+def get_job(job_id: str, session: SessionDep) -> Any:
+    return svc.job_public(svc.get_job(session, job_id))
+
+
+@router.delete("/{job_id}", response_model=JobPublic)
+def cancel_job(job_id: str, session: SessionDep, settings: SettingsDep) -> Any:
+    """Cancel: a queued job at once, a running one within a second or two. A finished job is returned unchanged."""
+    job = svc.request_cancel(session, job_id)
+    session.commit()
+    if job.status == JobStatus.RUNNING.value:
+        job = svc.wait_until_stopped(session, job_id, settings.cancel_wait_seconds)
+    return svc.job_public(job)
+
+
+@router.get("/{job_id}/curve", response_model=CurveOut)
+def get_curve(job_id: str, session: SessionDep) -> Any:
+    """Return per episode and its moving mean (empty until the job succeeds)."""
+    return svc.job_curve(session, svc.get_job(session, job_id))
+
+
+@router.get("/{job_id}/policy", response_class=Response, responses={200: {"content": {OCTET_STREAM: {}}}})
+def get_policy(job_id: str, session: SessionDep) -> Response:
+    """The trained policy as ``.npz`` (format: app/domain/algorithms/policy.py)."""
+    job = svc.get_job(session, job_id)
+    if job.policy_blob_id is None:
+        raise Conflict(f"job {job_id} is {job.status}; it has no policy yet")
+    headers = {"Content-Disposition": f'attachment; filename="policy-{job_id}.npz"'}
+    return Response(get_blob(session, job.policy_blob_id), media_type=OCTET_STREAM, headers=headers)
+
+
+@router.post("/{job_id}/paths", response_model=PathsOut)
+def job_paths(job_id: str, body: PathsRequest, session: SessionDep, routes: RoutesDep) -> Any:
+    """The trained policy's routes from each start, with effort_ratio against the planner."""
+    return {"paths": routes.job_paths(session, job_id, body.starts)}
+
+
+@router.post("/{job_id}/evaluations", response_model=EvaluationOut)
+def evaluate(job_id: str, body: EvaluationRequest, session: SessionDep, routes: RoutesDep) -> Any:
+    """Zero-shot: the frozen policy on the field with one vortex moved (paper Exp 3/4)."""
+    paths, field = routes.evaluate(session, job_id, body.move_vortex, body.percent, body.starts)
+    return {"paths": paths, "field": field}

@@ -1,0 +1,79 @@
+"""``flowroute serve | worker | db upgrade``: the service from a shell."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from typing import Any
+
+from app.settings import get_settings
+
+
+def _logging() -> None:
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    """API + embedded worker; migrations run in the app's start-up; uvicorn turns SIGTERM into a clean shutdown."""
+    import uvicorn
+
+    from app.main import create_app
+
+    _logging()
+    uvicorn.run(create_app(get_settings()), host=args.host, port=args.port, log_level="warning", access_log=False)
+    return 0
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    """A standalone worker on the same database; SIGTERM/SIGINT stop it after giving its jobs back."""
+    from app.storage.db import make_engine, make_session_factory
+    from workers.runner import Worker
+
+    _logging()
+    settings = get_settings()
+    if args.slots:
+        settings = settings.model_copy(update={"worker_slots": args.slots})
+    engine = make_engine(settings.database_url)
+    stop = threading.Event()
+
+    def _stop(_signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    worker = Worker(settings, make_session_factory(engine))
+    logging.getLogger("flowroute.worker").info("worker %s on %s", worker.id, engine.url.render_as_string(hide_password=True))
+    worker.run(stop)
+    engine.dispose()
+    return 0
+
+
+def cmd_db_upgrade(args: argparse.Namespace) -> int:
+    from app.storage.db import make_engine
+    from app.storage.migrate import upgrade
+
+    engine = make_engine(get_settings().database_url)
+    upgrade(engine, args.revision)
+    engine.dispose()
+    print(f"database at {args.revision}: {engine.url.render_as_string(hide_password=True)}")
+    return 0
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("serve", help="run the HTTP API with an embedded worker")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.set_defaults(handler=cmd_serve)
+
+    p = sub.add_parser("worker", help="run a standalone training worker")
+    p.add_argument("--slots", type=int, default=0, help="jobs at once (default FLOWROUTE_WORKER_SLOTS)")
+    p.set_defaults(handler=cmd_worker)
+
+    p = sub.add_parser("db", help="database administration")
+    db = p.add_subparsers(dest="db_command", required=True)
+    up = db.add_parser("upgrade", help="apply the migrations")
+    up.add_argument("revision", nargs="?", default="head")
+    up.set_defaults(handler=cmd_db_upgrade)

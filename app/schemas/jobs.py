@@ -1,0 +1,93 @@
+"""Training jobs and batches."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from app.domain.algorithms.training import Algorithm
+from app.domain.navigation.rewards import Reward
+from app.schemas.common import Obstacles, Point, PositiveFloat, Strict, VesselIn
+from app.schemas.fields import FieldCreate
+
+
+class Problem(Strict):
+    """Where training happens: a stored field (``field_id``) or an inline one, goal, obstacles, vessel."""
+
+    field_id: str | None = None
+    field: FieldCreate | None = None
+    goal: Point
+    obstacles: Obstacles = Field(default_factory=list)
+    vessel: VesselIn | None = None
+    hyperparameters: dict[str, Any] = Field(default_factory=dict)
+    goal_radius: PositiveFloat | None = None
+    max_steps: int = Field(default=200, ge=1, le=100_000)
+    episodes: int = Field(default=20_000, ge=1)
+
+
+class JobCreate(Problem):
+    algorithm: Algorithm
+    reward: Reward = Reward.ENERGY
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+
+class BatchCreate(Problem):
+    algorithms: list[Algorithm] = Field(min_length=1)
+    rewards: list[Reward] = Field(default_factory=lambda: [Reward.ENERGY], min_length=1)
+    seeds: int = Field(default=3, ge=1, le=100, description="Seeds 0 .. seeds-1 for every algorithm and reward.")
+
+
+class Progress(BaseModel):
+    episodes_done: int
+    episodes_total: int
+    smoothed_return: float | None
+    goal_rate: float | None
+    env_steps: int
+
+
+class JobPublic(BaseModel):
+    id: str
+    field_id: str
+    batch_id: str | None
+    algorithm: str
+    reward: str
+    episodes: int
+    seed: int
+    goal: list[float]
+    obstacles: list[list[list[float]]]
+    vessel: dict[str, float]
+    hyperparameters: dict[str, Any]
+    status: str
+    progress: Progress
+    attempts: int
+    error: str | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    wall_seconds: float | None
+    final_return: float | None
+    goal_rate: float | None
+
+
+class CurveOut(BaseModel):
+    """Return per episode (downsampled to at most 2000 points) and its 100-episode moving mean."""
+
+    episodes: list[int]
+    returns: list[float]
+    smoothed: list[float]
+
+
+class BatchCreated(BaseModel):
+    id: str
+    status: str
+    job_ids: list[str]
+
+
+class BatchPublic(BaseModel):
+    id: str
+    status: str
+    counts: dict[str, int]
+    jobs: list[JobPublic]
+    statistics: list[dict[str, Any]]

@@ -1,0 +1,186 @@
+"""Job use-cases: submit (durable before the answer), list, read, cancel, learning curve."""
+
+from __future__ import annotations
+
+import io
+import math
+import time
+import uuid
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, select, update
+from sqlalchemy.orm import Session
+
+from app.domain.algorithms.progress import smooth
+from app.domain.algorithms.training import Algorithm, make_config
+from app.domain.errors import InvalidInput
+from app.domain.navigation.rewards import Reward
+from app.schemas.jobs import JobCreate, Problem
+from app.services.errors import NotFound
+from app.services.problems import resolve_field, resolve_problem
+from app.settings import Settings
+from app.storage.blobs import get_blob
+from app.storage.models import FieldRecord, JobRecord, JobStatus, utcnow
+
+MAX_CURVE_POINTS = 2000
+
+
+def finite(value: float | None) -> float | None:
+    """JSON has no NaN: non-finite numbers become null."""
+    return value if value is not None and math.isfinite(value) else None
+
+
+def check_training(settings: Settings, algorithm: Algorithm, body: Problem) -> dict[str, Any]:
+    """Episodes within the cap and hyperparameters known to ``algorithm``; returns the overrides."""
+    if body.episodes > settings.max_episodes:
+        raise InvalidInput("episodes", f"at most {settings.max_episodes} episodes (FLOWROUTE_MAX_EPISODES), got {body.episodes}")
+    for key, value in body.hyperparameters.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise InvalidInput(f"hyperparameters.{key}", "must be a finite number")
+    make_config(algorithm, body.hyperparameters)
+    return dict(body.hyperparameters)
+
+
+def new_job(
+    field: FieldRecord, body: Problem, problem_spec: Any, algorithm: Algorithm, reward: Reward, seed: int, batch_id: str | None = None
+) -> JobRecord:
+    return JobRecord(
+        id=uuid.uuid4().hex,
+        field_id=field.id,
+        batch_id=batch_id,
+        algorithm=algorithm.value,
+        reward=reward.value,
+        episodes=body.episodes,
+        seed=seed,
+        goal=list(problem_spec.goal),
+        obstacles=problem_spec.obstacles_list(),
+        vessel=problem_spec.vessel_dict(),
+        hyperparameters=dict(body.hyperparameters),
+        goal_radius=problem_spec.goal_radius,
+        max_steps=problem_spec.max_steps,
+        status=JobStatus.QUEUED.value,
+    )
+
+
+def submit_job(session: Session, settings: Settings, body: JobCreate) -> JobRecord:
+    """Validate everything a worker would trip on, then add the queued job (the caller commits)."""
+    check_training(settings, body.algorithm, body)
+    field = resolve_field(session, body.field_id, None if body.field is None else body.field.model_dump(exclude_none=True))
+    problem = resolve_problem(session, field, body)
+    job = new_job(field, body, problem.spec, body.algorithm, body.reward, body.seed)
+    session.add(job)
+    session.flush()
+    return job
+
+
+def get_job(session: Session, job_id: str) -> JobRecord:
+    job = session.get(JobRecord, job_id)
+    if job is None:
+        raise NotFound("job", job_id)
+    return job
+
+
+def list_jobs(
+    session: Session, status: str | None, field_id: str | None, batch_id: str | None, limit: int, offset: int
+) -> tuple[list[JobRecord], int]:
+    query = select(JobRecord)
+    if status is not None:
+        if status not in {s.value for s in JobStatus}:
+            raise InvalidInput("status", f"unknown status {status!r}; one of {', '.join(s.value for s in JobStatus)}")
+        query = query.where(JobRecord.status == status)
+    if field_id is not None:
+        query = query.where(JobRecord.field_id == field_id)
+    if batch_id is not None:
+        query = query.where(JobRecord.batch_id == batch_id)
+    count = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    items = session.scalars(query.order_by(JobRecord.created_at, JobRecord.id).limit(limit).offset(offset)).all()
+    return list(items), int(count)
+
+
+def request_cancel(session: Session, job_id: str) -> JobRecord:
+    """Cancel a queued job at once; flag a running one for its worker. Finished jobs are left as they are."""
+    job = get_job(session, job_id)
+    session.execute(
+        update(JobRecord)
+        .where(JobRecord.id == job_id, JobRecord.status == JobStatus.QUEUED.value)
+        .values(status=JobStatus.CANCELLED.value, cancel_requested=True, finished_at=utcnow(), error="cancelled before it started")
+    )
+    session.execute(
+        update(JobRecord).where(JobRecord.id == job_id, JobRecord.status == JobStatus.RUNNING.value).values(cancel_requested=True)
+    )
+    session.refresh(job)
+    return job
+
+
+def wait_until_stopped(session: Session, job_id: str, timeout: float) -> JobRecord:
+    """Re-read the job until it is no longer running (the worker stops it) or ``timeout`` s pass."""
+    deadline = time.monotonic() + timeout
+    while True:
+        session.commit()
+        job = get_job(session, job_id)
+        session.refresh(job)
+        if JobStatus(job.status).is_terminal or time.monotonic() >= deadline:
+            return job
+        time.sleep(0.1)
+
+
+def job_public(job: JobRecord) -> dict[str, Any]:
+    return {
+        "id": job.id,
+        "field_id": job.field_id,
+        "batch_id": job.batch_id,
+        "algorithm": job.algorithm,
+        "reward": job.reward,
+        "episodes": job.episodes,
+        "seed": job.seed,
+        "goal": job.goal,
+        "obstacles": job.obstacles,
+        "vessel": job.vessel,
+        "hyperparameters": job.hyperparameters,
+        "status": job.status,
+        "progress": {
+            "episodes_done": job.episodes_done,
+            "episodes_total": job.episodes,
+            "smoothed_return": finite(job.smoothed_return),
+            "goal_rate": finite(job.progress_goal_rate),
+            "env_steps": job.env_steps,
+        },
+        "attempts": job.attempts,
+        "error": job.error,
+        "created_at": job.created_at,
+        "started_at": job.started_at,
+        "finished_at": job.finished_at,
+        "wall_seconds": finite(job.wall_seconds),
+        "final_return": finite(job.final_return),
+        "goal_rate": finite(job.goal_rate),
+    }
+
+
+def curve_to_bytes(returns: np.ndarray, reached: np.ndarray, steps: np.ndarray) -> bytes:
+    """A learning curve blob: ``.npz`` with per-episode ``returns``, ``reached``, ``steps``."""
+    buf = io.BytesIO()
+    np.savez_compressed(buf, returns=returns.astype(np.float64), reached=reached.astype(bool), steps=steps.astype(np.int64))
+    return buf.getvalue()
+
+
+def job_returns(session: Session, job: JobRecord) -> np.ndarray | None:
+    """Per-episode returns of a finished job, None if it has no curve."""
+    if job.curve_blob_id is None:
+        return None
+    with np.load(io.BytesIO(get_blob(session, job.curve_blob_id))) as archive:
+        return np.asarray(archive["returns"], dtype=np.float64)
+
+
+def job_curve(session: Session, job: JobRecord) -> dict[str, list[Any]]:
+    """Episodes, returns and the 100-episode moving mean, at most 2000 evenly spaced points (empty until succeeded)."""
+    returns = job_returns(session, job)
+    if returns is None or returns.size == 0:
+        return {"episodes": [], "returns": [], "smoothed": []}
+    smoothed = smooth(returns)
+    idx = np.unique(np.linspace(0, returns.size - 1, min(returns.size, MAX_CURVE_POINTS)).round().astype(np.int64))
+    return {
+        "episodes": (idx + 1).tolist(),
+        "returns": np.round(returns[idx], 6).tolist(),
+        "smoothed": np.round(smoothed[idx], 6).tolist(),
+    }

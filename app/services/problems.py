@@ -1,0 +1,61 @@
+"""A request's navigation problem (field, goal, obstacles, vessel) resolved and validated into a World."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app.domain.errors import InvalidInput
+from app.domain.fields.base import FlowField
+from app.domain.navigation.world import World
+from app.services.cache import BuildOnceLRU
+from app.services.fields import create_field, flow_of, get_field
+from app.services.geometry import parse_obstacles
+from app.services.sources import geo_frame
+from app.services.worlds import WorldSpec
+from app.storage.models import FieldRecord
+
+# Worlds are immutable; building one rasterises the obstacles, so share them by (field, spec).
+_worlds: BuildOnceLRU[World] = BuildOnceLRU(128)
+
+
+@dataclass(frozen=True)
+class Problem:
+    field: FieldRecord
+    flow: FlowField
+    spec: WorldSpec
+    world: World
+
+
+def world_for(field_id: str, flow: FlowField, spec: WorldSpec) -> World:
+    """The (cached) domain world of ``spec`` on a stored field."""
+    return _worlds.get((field_id, spec), lambda: spec.build(flow))
+
+
+def resolve_field(session: Session, field_id: str | None, inline: dict[str, Any] | None) -> FieldRecord:
+    """A stored field by id, or an inline spec stored (idempotently) on the fly."""
+    if (field_id is None) == (inline is None):
+        raise InvalidInput("field_id", "give exactly one of field_id or field")
+    if inline is not None:
+        return create_field(session, inline, "field")[0]
+    assert field_id is not None
+    return get_field(session, field_id)
+
+
+def resolve_problem(session: Session, record: FieldRecord, body: Any) -> Problem:
+    """Validate goal, obstacles, vessel, goal radius and episode cap of ``body`` against ``record``'s field."""
+    flow = flow_of(session, record)
+    polygons = parse_obstacles(body.obstacles, geo_frame(flow))
+    vessel = body.vessel.model_dump() if body.vessel is not None else None
+    spec = WorldSpec.create(flow, body.goal, polygons, vessel, body.goal_radius, body.max_steps)
+    return Problem(record, flow, spec, world_for(record.id, flow, spec))
+
+
+def check_starts(world: World, starts: Any, limit: int, where: str = "starts") -> None:
+    """Every start inside the workspace and free; at most ``limit`` of them."""
+    if len(starts) > limit:
+        raise InvalidInput(where, f"at most {limit} starts per request, got {len(starts)}")
+    for i, start in enumerate(starts):
+        world.check_free(f"{where}[{i}]", start)

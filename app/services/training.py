@@ -1,0 +1,87 @@
+"""Running one job: the self-contained spec a Ray task receives, the training itself, the outcome.
+
+``execute`` touches no database, so it runs unchanged on any Ray node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app.domain.algorithms.policy import policy_to_bytes
+from app.domain.algorithms.progress import ProgressCallback
+from app.domain.algorithms.training import Algorithm, train
+from app.domain.navigation.rewards import Reward
+from app.services.fields import field_data, get_field
+from app.services.jobs import curve_to_bytes
+from app.services.paths import world_spec_of
+from app.services.sources import load_flow
+from app.services.worlds import WorldSpec
+from app.storage.models import JobRecord
+
+
+@dataclass(frozen=True)
+class TrainingSpec:
+    """Everything needed to reproduce a job's training, with the field's data inlined."""
+
+    job_id: str
+    attempt: int
+    field_spec: dict[str, Any]
+    field_data: bytes | None
+    world: WorldSpec
+    algorithm: str
+    reward: str
+    episodes: int
+    seed: int
+    hyperparameters: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class TrainingOutcome:
+    policy: bytes
+    curve: bytes
+    final_return: float
+    goal_rate: float
+    wall_seconds: float
+    env_steps: int
+    episodes_done: int
+    smoothed_return: float
+    recent_goal_rate: float
+
+
+def training_spec(session: Session, job: JobRecord) -> TrainingSpec:
+    field = get_field(session, job.field_id)
+    return TrainingSpec(
+        job.id,
+        job.attempts,
+        field.spec,
+        field_data(session, field),
+        world_spec_of(job),
+        job.algorithm,
+        job.reward,
+        job.episodes,
+        job.seed,
+        job.hyperparameters,
+    )
+
+
+def execute(spec: TrainingSpec, callback: ProgressCallback | None, device: str = "cpu") -> TrainingOutcome:
+    """Build the world and train; raises ``Cancelled`` when the callback says stop."""
+    world = spec.world.build(load_flow(spec.field_spec, spec.field_data))
+    result = train(
+        world, Algorithm.parse(spec.algorithm), Reward.parse(spec.reward), spec.episodes, spec.seed, spec.hyperparameters, callback, device
+    )
+    log = result.log
+    return TrainingOutcome(
+        policy=policy_to_bytes(result.policy),
+        curve=curve_to_bytes(log.returns, log.reached, log.steps),
+        final_return=result.final_return,
+        goal_rate=result.goal_rate,
+        wall_seconds=result.wall_seconds,
+        env_steps=log.env_steps,
+        episodes_done=log.done,
+        smoothed_return=float(log.returns[max(0, log.done - 100) : log.done].mean()),
+        recent_goal_rate=float(log.reached[max(0, log.done - 100) : log.done].mean()),
+    )

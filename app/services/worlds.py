@@ -1,0 +1,65 @@
+"""A navigation problem as stored with a job (``WorldSpec``) and the domain ``World`` it builds.
+
+Pure (no database): the workers' Ray tasks build their world from the same spec.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from app.domain.fields.base import FlowField
+from app.domain.navigation.vessel import Vessel, default_step_length
+from app.domain.navigation.world import DEFAULT_MAX_STEPS, World
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """Goal (m), obstacle polygons (m), resolved vessel, goal radius and episode cap: hashable, a cache key."""
+
+    goal: tuple[float, float]
+    obstacles: tuple[tuple[tuple[float, float], ...], ...]
+    speed: float
+    step_length: float
+    goal_radius: float | None = None
+    max_steps: int = DEFAULT_MAX_STEPS
+
+    @classmethod
+    def create(
+        cls,
+        flow: FlowField,
+        goal: Any,
+        polygons: list[Any],
+        vessel: dict[str, Any] | None,
+        goal_radius: float | None,
+        max_steps: int,
+    ) -> WorldSpec:
+        """Resolve vessel defaults against the field (step = 3 % of the shorter side)."""
+        vessel = vessel or {}
+        speed = vessel.get("speed")
+        step = vessel.get("step_length")
+        return cls(
+            goal=(float(goal[0]), float(goal[1])),
+            obstacles=tuple(tuple((float(x), float(y)) for x, y in np.asarray(p)) for p in polygons),
+            speed=1.0 if speed is None else float(speed),
+            step_length=default_step_length(flow.bounds.shorter_side) if step is None else float(step),
+            goal_radius=None if goal_radius is None else float(goal_radius),
+            max_steps=int(max_steps),
+        )
+
+    @property
+    def vessel(self) -> Vessel:
+        return Vessel(speed=self.speed, step_length=self.step_length)
+
+    def vessel_dict(self) -> dict[str, float]:
+        return {"speed": self.speed, "step_length": self.step_length}
+
+    def obstacles_list(self) -> list[list[list[float]]]:
+        return [[[x, y] for x, y in p] for p in self.obstacles]
+
+    def build(self, flow: FlowField) -> World:
+        """The domain world; raises ``InvalidInput`` naming ``goal``, ``vessel.*`` or ``goal_radius``."""
+        polygons = tuple(np.asarray(p, dtype=np.float64) for p in self.obstacles)
+        return World(flow, self.goal, self.vessel, polygons, self.goal_radius, self.max_steps)

@@ -1,0 +1,62 @@
+"""One settings object for the service, the workers and the CLI, read from the environment.
+
+Every variable is ``FLOWROUTE_<NAME>`` except the two conventional ones, ``DATABASE_URL`` and
+``RAY_ADDRESS`` (also accepted with the prefix).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from pydantic import AliasChoices, Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Service configuration; see docs/service.md for the table."""
+
+    model_config = SettingsConfigDict(env_prefix="FLOWROUTE_", extra="ignore")
+
+    database_url: str = Field(
+        default="sqlite:///./data/flowroute.db",
+        validation_alias=AliasChoices("DATABASE_URL", "FLOWROUTE_DATABASE_URL"),
+        description="SQLAlchemy URL; postgresql:// is read as postgresql+psycopg://.",
+    )
+    ray_address: str | None = Field(
+        default=None,
+        validation_alias=AliasChoices("RAY_ADDRESS", "FLOWROUTE_RAY_ADDRESS"),
+        description="Ray cluster to run training on; unset = a local Ray started on demand.",
+    )
+    ray_num_cpus: int = Field(default=2, ge=1, description="CPUs of the local Ray (ignored with RAY_ADDRESS).")
+    worker_slots: int = Field(default=2, ge=1, description="Training jobs one worker runs at once.")
+    embedded_worker: bool = Field(default=True, description="`flowroute serve` runs a worker inside the API process.")
+    poll_seconds: float = Field(default=0.2, gt=0, description="How often a worker looks for work and finished tasks.")
+    heartbeat_seconds: float = Field(default=2.0, gt=0, description="How often a worker refreshes its jobs' heartbeat.")
+    stale_seconds: float = Field(default=30.0, gt=0, description="A running job whose heartbeat is older is requeued.")
+    max_attempts: int = Field(default=3, ge=1, description="Claims of one job before it is failed.")
+    progress_seconds: float = Field(default=1.0, gt=0, description="How often training progress reaches the job row.")
+    cancel_wait_seconds: float = Field(default=3.0, ge=0, description="How long DELETE waits for a running job to stop.")
+    max_episodes: int = Field(default=200_000, ge=1, description="Cap on a job's episodes.")
+    max_batch_jobs: int = Field(default=200, ge=1, description="Cap on the jobs of one batch.")
+    max_starts: int = Field(default=1000, ge=1, description="Cap on starts per path query.")
+    cache_size: int = Field(default=64, ge=1, description="Policies, worlds and planners kept in memory.")
+    demo_field: bool = Field(default=True, description="Create the paper's Exp 1 field on start-up.")
+    demo_job: bool = Field(default=True, description="Queue a Q-learning job on the demo field when it is first created.")
+
+    @field_validator("database_url")
+    @classmethod
+    def _driver(cls, url: str) -> str:
+        for plain in ("postgresql://", "postgres://"):
+            if url.startswith(plain):
+                return "postgresql+psycopg://" + url[len(plain) :]
+        return url
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.database_url.startswith("sqlite")
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """The process's settings, read once."""
+    return Settings()

@@ -1,0 +1,1 @@
+"""Persistence: the typed ORM models, engines and sessions, blobs, and the Alembic migrations."""
