@@ -19,6 +19,7 @@ from app.domain.errors import InvalidInput
 from app.domain.experiments import Scenario, attach_effort_ratios, load_scenario, perturb_vortex
 from app.domain.export import RouteFormat, render_routes
 from app.domain.fields.base import FloatArray
+from app.domain.fields.lamb import LambField
 from app.domain.geo import with_lonlat
 from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.rewards import Reward
@@ -132,11 +133,18 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     rewards = [Reward.parse(r) for r in args.rewards]
     if args.seeds < 1:
         raise InvalidInput("seeds", "must be at least 1")
+    if args.report is not None and isinstance(scenario.flow, LambField):
+        perturb_vortex(scenario, args.move_vortex, args.percent)  # reject a bad vortex before hours of training
     report = run_experiment(scenario, algorithms, rewards, args.seeds, args.episodes, progress=True)
     if args.json:
         print(json.dumps(report.to_dict()))
     else:
         print(report.to_markdown())
+    if args.report is not None:
+        from app.domain.report import write_report
+
+        index = write_report(report, args.report, args.move_vortex, args.percent)
+        print(f"report: {index}", file=sys.stderr)
     return 0
 
 
@@ -187,4 +195,7 @@ def register(sub: Any) -> None:
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--episodes", type=int, default=20_000)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--report", type=Path, metavar="DIR", help="write the paper's figures (PNG), tables.md and index.md into DIR")
+    p.add_argument("--move-vortex", type=int, default=4, help="report: vortex (1-based) moved for the zero-shot figures")
+    p.add_argument("--percent", type=float, default=20.0, help="report: how far it moves, in %% of its distance to the others")
     p.set_defaults(handler=cmd_experiment)
