@@ -154,6 +154,7 @@ def test_stable_baselines3_dqn_trains_on_it(scenario: Scenario) -> None:
 
 
 def test_the_rest_of_the_app_does_not_import_gymnasium() -> None:
-    code = "import sys, app.cli, app.cli.navigation, app.domain.experiment_run; print('gymnasium' in sys.modules)"
+    modules = "app.cli, app.cli.navigation, app.domain.experiment_run, app.domain.export, app.domain.report"
+    code = f"import sys, {modules}; print('gymnasium' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
