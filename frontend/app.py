@@ -66,7 +66,7 @@ def _job_kind(job: JSON) -> str:
     return f"{job['algorithm']}/{job['reward']}"
 
 
-def _job_label(job: JSON) -> str:
+def job_label(job: JSON) -> str:
     return f"{_job_kind(job)} seed {job['seed']} · {str(job['id'])[:8]}"
 
 
@@ -112,7 +112,8 @@ class Viewer:
 
     def _build_gui(self) -> None:
         gui = self.server.gui
-        gui.configure_theme(control_layout="fixed", control_width="large", show_share_button=False)
+        gui.configure_theme(control_width="large", show_share_button=False)
+        gui.main_panel.dock_right()  # docked, the panel never covers the map
         with gui.add_folder("Data"):
             self.field_dd = gui.add_dropdown("Field", ("(no fields)",))
             self.job_dd = gui.add_dropdown("Jobs", ("(no trained jobs)",), hint="A job, or all succeeded jobs of a batch")
@@ -383,7 +384,7 @@ class Viewer:
             label = f"batch {batch_id[:8]} · {len(members)} jobs"
             out[label] = Selection(label, members, batch_id)
         for job in done:
-            label = _job_label(job)
+            label = job_label(job)
             out[label] = Selection(label, [job])
         return out
 
@@ -410,7 +411,7 @@ class Viewer:
             done, total = int(p.get("episodes_done") or 0), int(p.get("episodes_total") or job.get("episodes") or 0)
             ret = p.get("smoothed_return")
             ret_text = f", return {ret:.4g}" if isinstance(ret, int | float) else ""
-            lines.append(f"- {_job_label(job)}: **{job['status']}** {done}/{total} episodes{ret_text}")
+            lines.append(f"- {job_label(job)}: **{job['status']}** {done}/{total} episodes{ret_text}")
         failed = sum(j["status"] == "failed" for j in self.jobs)
         summary = f"{len(self.jobs)} jobs on this field, {len(active)} active, {failed} failed."
         content = "\n".join([summary, *lines])
@@ -498,26 +499,24 @@ class Viewer:
         return None
 
     def _plan(self, jobs: Sequence[JSON]) -> list[JSON]:
-        """Planner routes, once per distinct goal/obstacles and start (the planner is the slow query)."""
+        """Planner routes for each selected job's goal, obstacles and vessel, cached per start (the planner is the slow query)."""
         assert self.field is not None
-        out: list[JSON] = []
-        tasks: dict[str, tuple[JSON, list[tuple[float, float]]]] = {}
+        field_id = self.field["id"]
+
+        def problem(job: JSON) -> str:
+            return repr((field_id, job["goal"], job.get("obstacles"), job.get("vessel")))
+
+        missing: dict[str, tuple[JSON, list[tuple[float, float]]]] = {}
         for job in jobs:
             for start in self.starts:
-                key = repr((self.field["id"], job["goal"], job.get("obstacles"), start))
-                if key not in self._planner_cache:
-                    tasks.setdefault(repr((job["goal"], job.get("obstacles"))), (job, []))[1].append(start)
-        for job, starts in tasks.values():
-            for start, path in zip(starts, self.api.plan(self.field["id"], job["goal"], job.get("obstacles") or [], starts), strict=True):
-                self._planner_cache[repr((self.field["id"], job["goal"], job.get("obstacles"), start))] = path
-        seen: set[str] = set()
-        for job in jobs:
-            for start in self.starts:
-                key = repr((self.field["id"], job["goal"], job.get("obstacles"), start))
-                if key not in seen:
-                    seen.add(key)
-                    out.append(self._planner_cache[key])
-        return out
+                if repr((problem(job), start)) not in self._planner_cache:
+                    missing.setdefault(problem(job), (job, []))[1].append(start)
+        for job, starts in missing.values():
+            paths = self.api.plan(field_id, job["goal"], job.get("obstacles") or [], starts, job.get("vessel"))
+            for start, path in zip(starts, paths, strict=True):
+                self._planner_cache[repr((problem(job), start))] = path
+        keys = dict.fromkeys(repr((problem(job), start)) for job in jobs for start in self.starts)
+        return [self._planner_cache[key] for key in keys]
 
     def _heights(self, path: JSON, top_effort: float, speed: float) -> np.ndarray | None:
         """3-D only: height along the route = effort spent so far, the API's total at the end."""

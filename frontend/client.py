@@ -7,7 +7,7 @@ the API's message (e.g. a 422 "starts[0]: inside an obstacle"), which the GUI sh
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import httpx
@@ -96,8 +96,17 @@ class FlowRouteClient:
         paths: list[JSON] = body["paths"]
         return paths
 
-    def plan(self, field_id: str, goal: Sequence[float], obstacles: Sequence[Any], starts: Sequence[Sequence[float]]) -> list[JSON]:
-        """The full-knowledge planner's reference routes for the same goal and obstacles."""
+    def plan(
+        self,
+        field_id: str,
+        goal: Sequence[float],
+        obstacles: Sequence[Any],
+        starts: Sequence[Sequence[float]],
+        vessel: Mapping[str, Any] | None = None,
+    ) -> list[JSON]:
+        """The full-knowledge planner's reference routes for the same goal, obstacles and vessel as a job."""
         payload: JSON = {"goal": list(goal), "obstacles": list(obstacles), "starts": [list(map(float, s)) for s in starts]}
+        if vessel:
+            payload["vessel"] = dict(vessel)
         paths: list[JSON] = self._request("POST", f"/v1/fields/{field_id}/plan", json=payload)["paths"]
         return paths

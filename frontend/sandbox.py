@@ -1,0 +1,163 @@
+"""A throwaway FlowRoute service and a headless browser, for the browser tests and the screenshot script.
+
+``Sandbox`` runs the real ``flowroute serve`` as a subprocess on a temporary SQLite file and
+seeds it over HTTP only (a field from a scenario file, trained jobs), so what the viewer shows
+in a test is what it shows a user. ``launch_chromium`` opens the Debian Chromium (never a
+downloaded browser) with software WebGL, the flags ``docs/viewer.md`` explains.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import httpx
+import numpy as np
+
+CHROMIUM = "/usr/bin/chromium"
+CHROME_ARGS = [
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+T = TypeVar("T")
+
+
+def wait_for(check: Callable[[], T], timeout: float, what: str, interval: float = 0.2) -> T:
+    """Poll ``check`` until it returns something truthy; raise with ``what`` on timeout."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = check()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+        time.sleep(interval)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Sandbox:
+    """``flowroute serve`` on a free port with its own SQLite file, no demo field, and an HTTP client."""
+
+    def __init__(self, log_path: Path | None = None) -> None:
+        self._tmp = tempfile.TemporaryDirectory(prefix="flowroute-viewer-")
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        env = {
+            **os.environ,
+            "DATABASE_URL": f"sqlite:///{self._tmp.name}/flowroute.db",
+            "FLOWROUTE_DEMO_FIELD": "false",
+            "FLOWROUTE_DEMO_JOB": "false",
+        }
+        log = open(log_path or Path(self._tmp.name) / "serve.log", "wb")  # noqa: SIM115 - lives as long as the process
+        self._log = log
+        self.process = subprocess.Popen(
+            [str(Path(sys.executable).with_name("flowroute")), "serve", "--host", "127.0.0.1", "--port", str(self.port)],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            cwd=Path(__file__).resolve().parents[1],
+        )
+        self.http = httpx.Client(base_url=self.url, timeout=60.0)
+        try:
+            wait_for(self._healthy, 120.0, f"flowroute serve at {self.url} (log: {log.name})", interval=0.5)
+        except BaseException:
+            self.close()
+            raise
+
+    def _healthy(self) -> bool:
+        if self.process.poll() is not None:
+            raise RuntimeError(f"flowroute serve exited with {self.process.returncode}; log: {self._log.name}")
+        try:
+            return self.http.get("/healthz").status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    def create_field(self, scenario: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+        """POST the scenario's field; returns (FieldPublic, the scenario) so callers get its goal and obstacles."""
+        spec = json.loads(scenario.read_text())
+        body = {"source": "lamb", "name": spec.get("name"), "bounds": spec["bounds"], "vortices": spec["vortices"]}
+        response = self.http.post("/v1/fields", json=body)
+        response.raise_for_status()
+        return response.json(), spec
+
+    def train(self, field_id: str, spec: dict[str, Any], runs: list[dict[str, Any]], timeout: float = 300.0) -> list[dict[str, Any]]:
+        """Submit one job per ``runs`` entry (algorithm, reward, episodes, seed) and wait until all succeed."""
+        ids = []
+        for run in runs:
+            body = {"field_id": field_id, "goal": spec["goal"], "obstacles": spec.get("obstacles", []), **run}
+            response = self.http.post("/v1/jobs", json=body)
+            response.raise_for_status()
+            ids.append(response.json()["id"])
+
+        def finished() -> list[dict[str, Any]] | None:
+            jobs = [self.http.get(f"/v1/jobs/{i}").json() for i in ids]
+            if failed := [j for j in jobs if j["status"] in ("failed", "cancelled")]:
+                raise RuntimeError(f"training failed: {failed[0].get('error')}")
+            return jobs if all(j["status"] == "succeeded" for j in jobs) else None
+
+        return wait_for(finished, timeout, f"{len(ids)} training jobs", interval=1.0)
+
+    def close(self) -> None:
+        self.http.close()
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()
+        self._tmp.cleanup()
+
+
+def launch_chromium(playwright: Any) -> Any:
+    """The system Chromium, headless, software WebGL through SwiftShader."""
+    return playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROME_ARGS)
+
+
+def open_viewer(browser: Any, url: str, width: int = 1600, height: int = 900) -> Any:
+    """A page on the viewer, returned once the three.js canvas and the GUI (sent over the websocket) are there."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    page = browser.new_page(viewport={"width": width, "height": height})
+    page.goto(url)
+    page.wait_for_selector('canvas[data-engine^="three.js"]', timeout=30_000)
+    page.get_by_text("Clear starts").wait_for(timeout=30_000)
+    # SwiftShader makes viser raise a "Software WebGL rendering detected" toast over the map; close it.
+    toast = page.locator(".mantine-Notification-root", has_text="Software WebGL")
+    try:
+        toast.wait_for(timeout=5_000)
+        toast.locator("button").first.click()
+        toast.wait_for(state="detached", timeout=5_000)
+    except PlaywrightTimeout:
+        pass  # no toast on this machine (hardware WebGL)
+    return page
+
+
+def world_to_pixel(camera: Any, point: Any) -> tuple[float, float]:
+    """Project a scene point with a viser client's camera to CSS pixels of the canvas (OpenCV camera convention)."""
+    import viser.transforms as tf
+
+    rotation = tf.SO3(np.asarray(camera.wxyz)).as_matrix()
+    pc = rotation.T @ (np.asarray(point, dtype=np.float64) - np.asarray(camera.position))
+    f = (camera.image_height / 2) / np.tan(camera.fov / 2)
+    return float(f * pc[0] / pc[2] + camera.image_width / 2), float(f * pc[1] / pc[2] + camera.image_height / 2)
