@@ -39,7 +39,15 @@ U_STANDARD = ("eastward_sea_water_velocity", "surface_eastward_sea_water_velocit
 V_STANDARD = ("northward_sea_water_velocity", "surface_northward_sea_water_velocity", "sea_water_y_velocity")
 DEPTH_NAMES = ("depth", "deptht", "depthu", "depthv", "lev", "z", "elevation")
 KEPT_ATTRIBUTES = (
-    "title", "source", "institution", "producer", "credit", "references", "Conventions", "copernicusmarine_version", "licence"
+    "title",
+    "source",
+    "institution",
+    "producer",
+    "credit",
+    "references",
+    "Conventions",
+    "copernicusmarine_version",
+    "licence",
 )
 
 
@@ -209,7 +217,7 @@ def _select_depth(da: xr.DataArray, ds: xr.Dataset, depth: float | None) -> tupl
 def _axis_cut(axis: FloatArray, lo: float, hi: float, name: str, bbox: BBox) -> slice:
     """Indices of the nodes covering [lo, hi] plus one beyond each side (for interpolation)."""
     if axis.size < 2:
-        raise InvalidInput("file", f"needs at least two {name} nodes")
+        raise InvalidInput("bbox", f"{bbox.to_list()}: the data has {axis.size} {name} node(s) there; at least two are needed")
     half = 0.5 * float(np.median(np.diff(axis)))
     if axis[0] > lo + half + 1e-9 or axis[-1] < hi - half - 1e-9:
         raise InvalidInput("bbox", f"{bbox.to_list()} is outside the data, whose {name} covers {axis[0]:g} .. {axis[-1]:g}")
