@@ -36,7 +36,7 @@ CHROME_ARGS = [
 T = TypeVar("T")
 
 
-def wait_for(check: Callable[[], T], timeout: float, what: str, interval: float = 0.2) -> T:
+def wait_for(check: Callable[[], T | None], timeout: float, what: str, interval: float = 0.2) -> T:
     """Poll ``check`` until it returns something truthy; raise with ``what`` on timeout."""
     deadline = time.monotonic() + timeout
     while True:
