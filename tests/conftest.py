@@ -15,7 +15,12 @@ REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
 
 
-def uniform_field(u: float, v: float, bounds: Bounds = Bounds(0, 40, 0, 30), spacing: float = 1.0, corner_speed: float | None = None) -> GriddedField:
+DEFAULT_BOUNDS = Bounds(0, 40, 0, 30)
+
+
+def uniform_field(
+    u: float, v: float, bounds: Bounds = DEFAULT_BOUNDS, spacing: float = 1.0, corner_speed: float | None = None
+) -> GriddedField:
     """A gridded field with the same current everywhere (optionally one faster corner node).
 
     The fast corner raises ``V_fm`` and with it the blocked-step penalty ``(2 V_fm)^2 dt``: in a

@@ -1,8 +1,8 @@
 """The domain's exception tree.
 
-    FlowRouteError
-    ├── InvalidInput      a user-supplied value is unusable; names the field and the reason
-    └── Cancelled         a training run was stopped by its progress callback
+FlowRouteError
+├── InvalidInput      a user-supplied value is unusable; names the field and the reason
+└── Cancelled         a training run was stopped by its progress callback
 """
 
 from __future__ import annotations

@@ -51,7 +51,14 @@ class RunSummary:
             "algorithm": self.algorithm.value,
             "reward": self.reward.value,
             "seeds": [
-                {"seed": s, "wall_seconds": r.wall_seconds, "env_steps": r.log.env_steps, "final_return": r.final_return, "goal_rate": r.goal_rate, "paths": [p.to_dict() for p in paths]}
+                {
+                    "seed": s,
+                    "wall_seconds": r.wall_seconds,
+                    "env_steps": r.log.env_steps,
+                    "final_return": r.final_return,
+                    "goal_rate": r.goal_rate,
+                    "paths": [p.to_dict() for p in paths],
+                }
                 for s, (r, paths) in enumerate(zip(self.results, self.paths, strict=True))
             ],
             "per_start": self.per_start(),
@@ -83,16 +90,30 @@ class ExperimentReport:
         for reward in dict.fromkeys(r.reward for r in self.runs):
             lines += ["", f"## reward `{reward.value}`", "", header, rule]
             for run in (r for r in self.runs if r.reward is reward):
-                cells = [f"{c['effort']:.1f}, {c['time']:.0f}s, x{c['effort_ratio']:.2f}" + ("" if c["reached"] == 1 else f" ({c['reached']:.0%} reached)") for c in run.per_start()]
+                cells = [
+                    f"{c['effort']:.1f}, {c['time']:.0f}s, x{c['effort_ratio']:.2f}"
+                    + ("" if c["reached"] == 1 else f" ({c['reached']:.0%} reached)")
+                    for c in run.per_start()
+                ]
                 lines.append(f"| {run.algorithm.value} | " + " | ".join(cells) + " |")
-        lines += ["", "## converged return over seeds (last 10 % of episodes)", "", "| algorithm | reward | seeds | mean | std | 95% CI | episode mean (std) |", "|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## converged return over seeds (last 10 % of episodes)",
+            "",
+            "| algorithm | reward | seeds | mean | std | 95% CI | episode mean (std) |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for run in self.runs:
             st = run.statistics
-            lines.append(f"| {run.algorithm.value} | {run.reward.value} | {st.n_seeds} | {st.mean:.1f} | {st.std:.1f} | [{st.ci_low:.1f}, {st.ci_high:.1f}] | {st.episode_mean:.1f} ({st.episode_std:.1f}) |")
+            lines.append(
+                f"| {run.algorithm.value} | {run.reward.value} | {st.n_seeds} | {st.mean:.1f} | {st.std:.1f} | [{st.ci_low:.1f}, {st.ci_high:.1f}] | {st.episode_mean:.1f} ({st.episode_std:.1f}) |"
+            )
         return "\n".join(lines)
 
 
-def run_experiment(scenario: Scenario, algorithms: list[Algorithm], rewards: list[Reward], seeds: int, episodes: int, progress: bool = False) -> ExperimentReport:
+def run_experiment(
+    scenario: Scenario, algorithms: list[Algorithm], rewards: list[Reward], seeds: int, episodes: int, progress: bool = False
+) -> ExperimentReport:
     """Train every (algorithm, reward, seed) and route the scenario's starts with each policy."""
     world = scenario.world
     planner = Planner(world).routes(scenario.starts)

@@ -207,7 +207,7 @@ class SeedStatistics:
 
 def converged_window(returns: FloatArray, fraction: float = 0.1) -> FloatArray:
     """The last ``fraction`` of episodes (at least one), taken as converged."""
-    n = max(1, int(round(len(returns) * fraction)))
+    n = max(1, round(len(returns) * fraction))
     return np.asarray(returns[-n:], dtype=np.float64)
 
 
@@ -222,7 +222,9 @@ def seed_statistics(returns_per_seed: list[FloatArray], fraction: float = 0.1) -
     std = float(per_seed.std(ddof=1)) if n > 1 else 0.0
     half = float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n)) if n > 1 else 0.0
     pooled = np.concatenate(windows)
-    return SeedStatistics(n, mean, std, mean - half, mean + half, float(pooled.mean()), float(pooled.std()), tuple(float(v) for v in per_seed))
+    return SeedStatistics(
+        n, mean, std, mean - half, mean + half, float(pooled.mean()), float(pooled.std()), tuple(float(v) for v in per_seed)
+    )
 
 
 def attach_effort_ratios(paths: list[PathResult], reference: list[PathResult]) -> list[PathResult]:

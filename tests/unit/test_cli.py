@@ -66,7 +66,9 @@ def test_evaluate_on_perturbed_field(qpolicy: Path) -> None:
 
 
 def test_experiment_prints_the_tables() -> None:
-    run = flowroute("experiment", EXP1, "--algorithms", "qlearning", "sarsa", "--rewards", "energy", "lan", "--seeds", "2", "--episodes", "300")
+    run = flowroute(
+        "experiment", EXP1, "--algorithms", "qlearning", "sarsa", "--rewards", "energy", "lan", "--seeds", "2", "--episodes", "300"
+    )
     assert run.returncode == 0, run.stderr
     out = run.stdout
     assert "planner" in out and "reward `energy`" in out and "reward `lan`" in out

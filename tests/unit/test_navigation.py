@@ -169,4 +169,4 @@ def test_rng_is_reproducible() -> None:
     a, b = k.seed_state(7), k.seed_state(7)
     assert [k.rng_next(a) for _ in range(5)] == [k.rng_next(b) for _ in range(5)]
     values = np.array([k.rng_next(a) for _ in range(20000)])
-    assert 0 <= values.min() and values.max() < 1 and abs(values.mean() - 0.5) < 0.01
+    assert values.min() >= 0 and values.max() < 1 and abs(values.mean() - 0.5) < 0.01

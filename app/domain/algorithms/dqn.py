@@ -143,9 +143,9 @@ def train_dqn(
     target_network = QNetwork(16, cfg.hidden, cfg.n_hidden, dueling).to(dev)
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=cfg.lr)
-    online_params = list(q_network.parameters())
+    online_params: list[torch.Tensor] = list(q_network.parameters())
     tau_per_update = 1.0 - (1.0 - cfg.tau) ** (cfg.num_envs / (cfg.updates_per_step * cfg.target_every))
-    target_params = list(target_network.parameters())
+    target_params: list[torch.Tensor] = list(target_network.parameters())
     buffer = ReplayBuffer(cfg.buffer_size, dev)
     env = VectorEnv(world, cfg.num_envs, reward, seed)
     bounds = world.bounds
@@ -196,6 +196,6 @@ def train_dqn(
             log.report(callback)
     log.report(callback)
     algorithm = "dueling_dqn" if dueling else "dqn"
-    meta = {"algorithm": algorithm, "reward": reward.value, "hyperparameters": cfg.to_dict()}
+    meta: dict[str, object] = {"algorithm": algorithm, "reward": reward.value, "hyperparameters": cfg.to_dict()}
     policy = q_network.to_policy(bounds, meta)
     return TrainResult(policy, log, time.perf_counter() - start)

@@ -50,5 +50,10 @@ class QNetwork(nn.Module):
         layers = [(arr(m.weight), arr(m.bias)) for m in linears]
         head = {}
         if self.dueling:
-            head = {"wv": arr(self.value.weight), "bv": arr(self.value.bias), "wa": arr(self.advantage.weight), "ba": arr(self.advantage.bias)}
+            head = {
+                "wv": arr(self.value.weight),
+                "bv": arr(self.value.bias),
+                "wa": arr(self.advantage.weight),
+                "ba": arr(self.advantage.bias),
+            }
         return NetworkPolicy(layers, bounds, self.dueling, head, dict(meta))

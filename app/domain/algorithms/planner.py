@@ -27,7 +27,9 @@ MAX_NODES = 600_000
 
 def lattice_offsets(reach: int = 3) -> np.ndarray:
     """Primitive integer offsets (dx, dy) with max(|dx|, |dy|) <= reach: 32 headings for reach 3."""
-    out = [(dx, dy) for dx in range(-reach, reach + 1) for dy in range(-reach, reach + 1) if (dx, dy) != (0, 0) and gcd(abs(dx), abs(dy)) == 1]
+    out = [
+        (dx, dy) for dx in range(-reach, reach + 1) for dy in range(-reach, reach + 1) if (dx, dy) != (0, 0) and gcd(abs(dx), abs(dy)) == 1
+    ]
     out.sort(key=lambda o: math.atan2(o[1], o[0]))
     return np.array(out, dtype=np.int64)
 
@@ -106,7 +108,7 @@ def _cost_to_goal(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, off
             wx = x0 + wi * h
             wy = y0 + wj * h
             length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
-            n_samples = max(1, int(math.ceil(length / coll_spacing)))
+            n_samples = max(1, math.ceil(length / coll_spacing))
             if k.segment_blocked(obst, ogeom, params, wx, wy, ux, uy, n_samples):
                 continue
             c = d + k.segment_effort(vort, grid, ggeom, params, wx, wy, ux, uy)
@@ -139,8 +141,8 @@ class Planner:
             # Very large regions: coarsen to stay within memory (documented in the README).
             h = math.sqrt(b.width * b.height / MAX_NODES)
         self.cell = h
-        self.nx = int(math.floor(b.width / h)) + 1
-        self.ny = int(math.floor(b.height / h)) + 1
+        self.nx = math.floor(b.width / h) + 1
+        self.ny = math.floor(b.height / h) + 1
         self.offsets = lattice_offsets(self.config.reach)
 
     @property
@@ -157,15 +159,31 @@ class Planner:
         free = ~w.obstacles.is_blocked(nodes) & w.bounds.contains(nodes)
         is_goal = free & (np.hypot(nodes[:, 0] - w.goal[0], nodes[:, 1] - w.goal[1]) <= w.radius)
         spacing = min(w.obstacles.cell, w.vessel.step_length / 10)
-        dist, nxt = _cost_to_goal(a.vort, a.grid, a.ggeom, a.obst, a.ogeom, a.params, w.bounds.x_min, w.bounds.y_min, self.cell, self.nx, self.ny, self.offsets, free, is_goal, spacing)
+        dist, nxt = _cost_to_goal(
+            a.vort,
+            a.grid,
+            a.ggeom,
+            a.obst,
+            a.ogeom,
+            a.params,
+            w.bounds.x_min,
+            w.bounds.y_min,
+            self.cell,
+            self.nx,
+            self.ny,
+            self.offsets,
+            free,
+            is_goal,
+            spacing,
+        )
         return dist, nxt, free
 
     def _entry_node(self, start: FloatArray) -> int:
         """The reachable lattice node near ``start`` with the least total effort to the goal."""
         dist, _, free = self._search
         b = self.world.bounds
-        ci = int(round((start[0] - b.x_min) / self.cell))
-        cj = int(round((start[1] - b.y_min) / self.cell))
+        ci = round((start[0] - b.x_min) / self.cell)
+        cj = round((start[1] - b.y_min) / self.cell)
         best, best_cost = -1, math.inf
         for r in range(1, 4):
             for j in range(max(0, cj - r), min(self.ny, cj + r + 1)):
@@ -196,7 +214,9 @@ class Planner:
         chain = [n]
         while nxt[chain[-1]] >= 0:
             chain.append(int(nxt[chain[-1]]))
-        nodes = np.column_stack([w.bounds.x_min + (np.array(chain) % self.nx) * self.cell, w.bounds.y_min + (np.array(chain) // self.nx) * self.cell])
+        nodes = np.column_stack(
+            [w.bounds.x_min + (np.array(chain) % self.nx) * self.cell, w.bounds.y_min + (np.array(chain) // self.nx) * self.cell]
+        )
         points = np.vstack([start, nodes])
         seg = np.hypot(*np.diff(points, axis=0).T)
         keep = np.concatenate([[True], seg > 0])

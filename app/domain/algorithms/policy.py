@@ -104,7 +104,8 @@ def policy_to_bytes(policy: AnyPolicy) -> bytes:
     if isinstance(policy, NetworkPolicy):
         meta["dueling"] = policy.dueling
     buf = io.BytesIO()
-    np.savez_compressed(buf, meta=np.array(json.dumps(meta)), **policy.arrays())
+    arrays: dict[str, Any] = {"meta": np.array(json.dumps(meta)), **policy.arrays()}
+    np.savez_compressed(buf, **arrays)
     return buf.getvalue()
 
 

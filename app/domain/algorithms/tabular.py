@@ -70,7 +70,29 @@ def _choose(q, s, epsilon, rng):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _run_episodes(vort, grid, ggeom, obst, ogeom, params, dirs, q, nxc, nyc, alpha, gamma, epsilon, sarsa, reward_kind, rng, returns, reached, steps, first, count):  # type: ignore[no-untyped-def]
+def _run_episodes(
+    vort,
+    grid,
+    ggeom,
+    obst,
+    ogeom,
+    params,
+    dirs,
+    q,
+    nxc,
+    nyc,
+    alpha,
+    gamma,
+    epsilon,
+    sarsa,
+    reward_kind,
+    rng,
+    returns,
+    reached,
+    steps,
+    first,
+    count,
+):  # type: ignore[no-untyped-def]
     max_steps = int(params[k.P_MAX_STEPS])
     for e in range(first, first + count):
         x, y = k.sample_start(obst, ogeom, params, rng)
@@ -119,7 +141,23 @@ def train_tabular(
     start = time.perf_counter()
     while log.done < episodes:
         count = min(CHUNK_EPISODES, episodes - log.done)
-        _run_episodes(*a, q, cfg.grid_x, cfg.grid_y, cfg.alpha, cfg.gamma, cfg.epsilon, sarsa, reward.kernel_code, rng, log.returns, log.reached, log.steps, log.done, count)
+        _run_episodes(
+            *a,
+            q,
+            cfg.grid_x,
+            cfg.grid_y,
+            cfg.alpha,
+            cfg.gamma,
+            cfg.epsilon,
+            sarsa,
+            reward.kernel_code,
+            rng,
+            log.returns,
+            log.reached,
+            log.steps,
+            log.done,
+            count,
+        )
         log.done += count
         log.report(callback)
     meta = {"algorithm": "sarsa" if sarsa else "qlearning", "reward": reward.value, "hyperparameters": cfg.to_dict()}

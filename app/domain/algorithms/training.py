@@ -50,7 +50,7 @@ def make_config(algorithm: Algorithm, overrides: dict[str, Any] | None = None) -
             raise InvalidInput(f"hyperparameters.{key}", "must be a number")
         if known[key] in ("int", int) and not float(value).is_integer():
             raise InvalidInput(f"hyperparameters.{key}", "must be an integer")
-    cast = {k: (int(v) if known[k] in ("int", int) else v) for k, v in values.items()}
+    cast: dict[str, Any] = {k: (int(v) if known[k] in ("int", int) else v) for k, v in values.items()}
     return cls(**cast)
 
 

@@ -45,9 +45,7 @@ class Bounds:
     def contains(self, points: FloatArray) -> NDArray[np.bool_]:
         """Which of ``points`` (n, 2) m lie inside the workspace (edges included)."""
         p = np.atleast_2d(points)
-        return (
-            (p[:, 0] >= self.x_min) & (p[:, 0] <= self.x_max) & (p[:, 1] >= self.y_min) & (p[:, 1] <= self.y_max)
-        )
+        return (p[:, 0] >= self.x_min) & (p[:, 0] <= self.x_max) & (p[:, 1] >= self.y_min) & (p[:, 1] <= self.y_max)
 
     def as_array(self) -> FloatArray:
         return np.array([self.x_min, self.x_max, self.y_min, self.y_max], dtype=np.float64)
@@ -63,7 +61,8 @@ class FlowField(Protocol):
     ``land`` is a boolean raster aligned with ``grid_x``/``grid_y`` (True = no water) or None.
     """
 
-    bounds: Bounds
+    @property
+    def bounds(self) -> Bounds: ...
 
     def velocity(self, points: FloatArray) -> FloatArray: ...
 

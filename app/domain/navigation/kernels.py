@@ -171,7 +171,25 @@ def env_step(vort, grid, ggeom, obst, ogeom, params, dirs, x, y, action, t, rewa
 
 
 @njit(cache=True)
-def vec_step(vort, grid, ggeom, obst, ogeom, params, dirs, xy, actions, t, reward_kind, out_xy, out_reward, out_effort, out_blocked, out_reached, out_done):  # type: ignore[no-untyped-def]
+def vec_step(
+    vort,
+    grid,
+    ggeom,
+    obst,
+    ogeom,
+    params,
+    dirs,
+    xy,
+    actions,
+    t,
+    reward_kind,
+    out_xy,
+    out_reward,
+    out_effort,
+    out_blocked,
+    out_reached,
+    out_done,
+):  # type: ignore[no-untyped-def]
     """``env_step`` for every vessel (leading axis), writing into the ``out_*`` arrays."""
     for n in range(xy.shape[0]):
         r = env_step(vort, grid, ggeom, obst, ogeom, params, dirs, xy[n, 0], xy[n, 1], actions[n], t[n], reward_kind)

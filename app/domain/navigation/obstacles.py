@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Protocol
@@ -102,15 +103,15 @@ class ObstacleMap:
         ys = bounds.y_min + (np.arange(ny) + 0.5) * cell
         gx, gy = np.meshgrid(xs, ys)
         centres = np.column_stack([gx.ravel(), gy.ravel()])
-        blocked = np.zeros(ny * nx, dtype=bool)
+        flat = np.zeros(ny * nx, dtype=bool)
         if land is not None:
-            blocked |= land.is_land(centres)
-        blocked = blocked.reshape(ny, nx)
+            flat |= land.is_land(centres)
+        blocked = flat.reshape(ny, nx)
         for poly in polygons:
             blocked |= points_in_polygon(centres, poly).reshape(ny, nx)
             # Cells the boundary passes through (a cell partly covered has its centre outside).
             closed = np.vstack([poly, poly[:1]])
-            for a, b in zip(closed[:-1], closed[1:], strict=True):
+            for a, b in itertools.pairwise(closed):
                 n = max(2, math.ceil(np.hypot(*(b - a)) / (cell / 8)) + 1)
                 t = np.linspace(0.0, 1.0, n)[:, None]
                 pts = a + t * (b - a)
@@ -131,5 +132,3 @@ class ObstacleMap:
     def geometry(self) -> FloatArray:
         """[x0, y0, cell] for the compiled kernels."""
         return np.array([self.x0, self.y0, self.cell], dtype=np.float64)
-
-

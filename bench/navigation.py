@@ -1,0 +1,221 @@
+"""Navigation-core benchmark: throughput, planner latency, route quality, energy vs lan.
+
+    python -m bench.navigation                    # the full protocol (10 seeds, 20,000 episodes)
+    python -m bench.navigation --seeds 2 --episodes 5000 --algorithms qlearning dqn
+
+Prints Markdown tables (and writes them with the raw numbers as JSON when ``--out`` is given).
+Training runs go to a pool of ``--jobs`` processes, one torch thread each; throughput is timed
+in the main process alone, one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.domain.algorithms.planner import Planner
+from app.domain.algorithms.training import Algorithm, train
+from app.domain.experiments import attach_effort_ratios, load_scenario
+from app.domain.navigation.obstacles import points_in_polygon
+from app.domain.navigation.paths import PathResult, rollout
+from app.domain.navigation.rewards import Reward
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+TARGETS = {  # scenario -> algorithm group -> max mean effort_ratio (issue "Navigation core")
+    "paper-exp1": {"qlearning": 1.20, "best_dqn": 1.15},
+    "paper-exp2": {"qlearning": 1.30, "best_dqn": 1.30},
+}
+
+
+def touches_island(path: PathResult, polygons: tuple[np.ndarray, ...]) -> bool:
+    """Dense test of every step segment against the true polygons (not the raster)."""
+    if len(path.points) < 2 or not polygons:
+        return False
+    t = np.linspace(0.0, 1.0, 31)[:, None, None]
+    a, b = path.points[:-1][None], path.points[1:][None]
+    dense = (a + t * (b - a)).reshape(-1, 2)
+    return any(points_in_polygon(dense, p).any() for p in polygons)
+
+
+def run_one(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
+    """Train one (scenario, algorithm, reward, seed) and route the scenario's starts."""
+    import torch
+
+    torch.set_num_threads(1)
+    name, algorithm, reward, seed, episodes = job
+    scenario = load_scenario(SCENARIOS / f"{name}.json")
+    world = scenario.world
+    result = train(world, Algorithm(algorithm), Reward(reward), episodes, seed)
+    planner = Planner(world).routes(scenario.starts)
+    paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts), planner)
+    return {
+        "scenario": name,
+        "algorithm": algorithm,
+        "reward": reward,
+        "seed": seed,
+        "wall_seconds": result.wall_seconds,
+        "env_steps": result.log.env_steps,
+        "final_return": result.final_return,
+        "effort": [p.effort for p in paths],
+        "time": [p.time for p in paths],
+        "ratio": [p.effort_ratio if p.effort_ratio is not None else float("nan") for p in paths],
+        "reached": [p.reached for p in paths],
+        "touches": [touches_island(p, scenario.polygons) for p in paths],
+    }
+
+
+def throughput(episodes: int, repeats: int) -> list[dict[str, Any]]:
+    """Tabular steps per second on one core (compiled code already cached by a warm-up)."""
+    rows = []
+    for name in ("paper-exp1", "paper-exp2"):
+        world = load_scenario(SCENARIOS / f"{name}.json").world
+        for algorithm in (Algorithm.QLEARNING, Algorithm.SARSA):
+            train(world, algorithm, Reward.ENERGY, 200, 0)
+            walls, sps, cpu_sps = [], [], []
+            for seed in range(repeats):
+                cpu = time.process_time()
+                result = train(world, algorithm, Reward.ENERGY, episodes, seed)
+                cpu = time.process_time() - cpu
+                walls.append(result.wall_seconds)
+                sps.append(result.log.env_steps / result.wall_seconds)
+                cpu_sps.append(result.log.env_steps / cpu)
+            rows.append(
+                {
+                    "scenario": name,
+                    "algorithm": algorithm.value,
+                    "episodes": episodes,
+                    "wall_median": statistics.median(walls),
+                    "sps_median": statistics.median(sps),
+                    "sps_cpu_median": statistics.median(cpu_sps),
+                }
+            )
+    return rows
+
+
+def planner_latency(repeats: int) -> list[dict[str, Any]]:
+    rows = []
+    for name in ("paper-exp1", "paper-exp2"):
+        scenario = load_scenario(SCENARIOS / f"{name}.json")
+        Planner(scenario.world).routes(scenario.starts[:1])  # loads the compiled kernels
+        times = []
+        for _ in range(repeats):
+            fresh = load_scenario(SCENARIOS / f"{name}.json")
+            t0 = time.perf_counter()
+            Planner(fresh.world).routes(fresh.starts)
+            times.append(time.perf_counter() - t0)
+        rows.append(
+            {"scenario": name, "starts": len(scenario.starts), "seconds_median": statistics.median(times), "seconds_max": max(times)}
+        )
+    return rows
+
+
+def quality_tables(runs: list[dict[str, Any]]) -> tuple[list[str], list[dict[str, Any]]]:
+    lines: list[str] = []
+    verdicts: list[dict[str, Any]] = []
+    for name in dict.fromkeys(r["scenario"] for r in runs):
+        lines += [
+            f"### {name}, reward energy: mean effort_ratio over the four starts",
+            "",
+            "| algorithm | seeds | mean | std | min | max | all starts reached | island touched | train s (median) |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        means: dict[str, float] = {}
+        for algorithm in dict.fromkeys(r["algorithm"] for r in runs):
+            rows = [r for r in runs if r["scenario"] == name and r["algorithm"] == algorithm and r["reward"] == "energy"]
+            if not rows:
+                continue
+            per_seed = [float(np.mean(r["ratio"])) for r in rows]
+            means[algorithm] = float(np.mean(per_seed))
+            reached = sum(all(r["reached"]) for r in rows)
+            touched = sum(any(r["touches"]) for r in rows)
+            wall = statistics.median(r["wall_seconds"] for r in rows)
+            lines.append(
+                f"| {algorithm} | {len(rows)} | {np.mean(per_seed):.3f} | {np.std(per_seed):.3f} | {min(per_seed):.3f} | {max(per_seed):.3f} | {reached}/{len(rows)} | {touched}/{len(rows)} | {wall:.1f} |"
+            )
+        lines.append("")
+        for group, limit in TARGETS.get(name, {}).items():
+            keys = ["dqn", "dueling_dqn"] if group == "best_dqn" else [group]
+            present = [means[k] for k in keys if k in means]
+            if present:
+                value = min(present)
+                verdicts.append({"scenario": name, "target": f"{group} <= {limit}", "measured": round(value, 3), "met": value <= limit})
+    return lines, verdicts
+
+
+def lan_table(runs: list[dict[str, Any]]) -> list[str]:
+    lines = [
+        "### energy vs lan, start by start (mean over seeds): effort lower and time longer with energy?",
+        "",
+        "| scenario | algorithm | start | effort energy | effort lan | time energy | time lan | holds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    keys = dict.fromkeys((r["scenario"], r["algorithm"]) for r in runs)
+    for name, algorithm in keys:
+        by_reward = {
+            rw: [r for r in runs if r["scenario"] == name and r["algorithm"] == algorithm and r["reward"] == rw] for rw in ("energy", "lan")
+        }
+        if not by_reward["energy"] or not by_reward["lan"]:
+            continue
+        starts = load_scenario(SCENARIOS / f"{name}.json").starts
+        for i, s in enumerate(starts):
+            e = {rw: float(np.mean([r["effort"][i] for r in rows])) for rw, rows in by_reward.items()}
+            t = {rw: float(np.mean([r["time"][i] for r in rows])) for rw, rows in by_reward.items()}
+            holds = e["energy"] < e["lan"] and t["energy"] > t["lan"]
+            lines.append(
+                f"| {name} | {algorithm} | ({s[0]:g}, {s[1]:g}) | {e['energy']:.1f} | {e['lan']:.1f} | {t['energy']:.0f} | {t['lan']:.0f} | {'yes' if holds else 'no'} |"
+            )
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, default=10, help="seeds per algorithm with the energy reward")
+    parser.add_argument("--lan-seeds", type=int, default=3, help="seeds per algorithm with the lan reward")
+    parser.add_argument("--episodes", type=int, default=20_000)
+    parser.add_argument("--algorithms", nargs="+", default=[a.value for a in Algorithm])
+    parser.add_argument("--scenarios", nargs="+", default=["paper-exp1", "paper-exp2"])
+    parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 1)))
+    parser.add_argument("--out", type=Path, help="write the tables and raw numbers as JSON")
+    args = parser.parse_args()
+
+    print("## Tabular throughput (one core, 20,000-episode protocol, median of 3 seeds)\n")
+    tp = throughput(args.episodes, 3)
+    print("| scenario | algorithm | seconds per seed | env steps/s (wall) | env steps/s (CPU time) |\n|---|---|---|---|---|")
+    for r in tp:
+        print(f"| {r['scenario']} | {r['algorithm']} | {r['wall_median']:.2f} | {r['sps_median']:,.0f} | {r['sps_cpu_median']:,.0f} |")
+    print("\n## Planner: the four starts of a scenario, fresh planner each time (median of 5)\n")
+    pl = planner_latency(5)
+    print("| scenario | starts | seconds (median) | seconds (max) |\n|---|---|---|---|")
+    for r in pl:
+        print(f"| {r['scenario']} | {r['starts']} | {r['seconds_median']:.2f} | {r['seconds_max']:.2f} |")
+
+    jobs = [(s, a, "energy", seed, args.episodes) for s in args.scenarios for a in args.algorithms for seed in range(args.seeds)]
+    jobs += [(s, a, "lan", seed, args.episodes) for s in args.scenarios for a in args.algorithms for seed in range(args.lan_seeds)]
+    jobs.sort(key=lambda j: j[1] in ("sarsa", "qlearning"))  # long DQN runs first
+    started = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        runs = list(pool.map(run_one, jobs))
+    print(f"\n## Route quality ({len(runs)} training runs, {args.jobs} processes, {time.perf_counter() - started:.0f} s)\n")
+    lines, verdicts = quality_tables(runs)
+    print("\n".join(lines))
+    print("| target | scenario | measured | met |\n|---|---|---|---|")
+    for v in verdicts:
+        print(f"| {v['target']} | {v['scenario']} | {v['measured']} | {'yes' if v['met'] else 'NO'} |")
+    print()
+    lan = lan_table(runs)
+    print("\n".join(lan))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"throughput": tp, "planner": pl, "runs": runs, "verdicts": verdicts}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
