@@ -44,14 +44,15 @@ def test_subset_output_surface_nearest_time_and_exact_box(tmp_path: Path) -> Non
     assert meta.depth == pytest.approx(DEPTHS[0], abs=1e-6)
     assert meta.variables == ("uo", "vo")
     # The workspace is the requested box in the frame about its centre.
-    b = field.bounds
-    corners = field.geo.to_lonlat(np.array([[b.x_min, b.y_min], [b.x_max, b.y_max]]))
+    b, geo = field.bounds, field.geo
+    assert geo is not None
+    corners = geo.to_lonlat(np.array([[b.x_min, b.y_min], [b.x_max, b.y_max]]))
     np.testing.assert_allclose(corners, [[-45.5, -27.5], [-44.5, -27.0]], atol=1e-9)
     assert field.u.shape == meta.shape == (7, 13)
     _assert_truth(field, level=0, step=1)
     # The one land node is land after regridding, and only it.
     assert field.land_mask.sum() == 1
-    assert field.is_land(field.geo.to_xy(np.array([[-45.0, -27.25]])))[0]
+    assert field.is_land(geo.to_xy(np.array([[-45.0, -27.25]])))[0]
     assert meta.land_fraction == pytest.approx(1 / 91)
 
 
@@ -69,7 +70,7 @@ def test_packed_motu_file_with_lat_lon_names_0_360_and_descending_latitude(tmp_p
     assert meta.data_extent.lon_min == pytest.approx(-45.5, abs=1e-4)
     # Packing quantises to 6e-4 m/s; orientation errors would be ~0.1 m/s.
     _assert_truth(field, level=0, step=0)
-    assert field.is_land(field.geo.to_xy(np.array([[-45.0, -27.25]])))[0]
+    assert field.geo is not None and field.is_land(field.geo.to_xy(np.array([[-45.0, -27.25]])))[0]
 
 
 def test_box_given_in_0_360_matches_the_same_box_in_minus_180_180(tmp_path: Path) -> None:
