@@ -9,6 +9,7 @@ from __future__ import annotations
 import re
 
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from app.domain.errors import InvalidInput
@@ -33,6 +34,13 @@ def invalid_input_response(request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+def validation_response(_request: Request, exc: Exception) -> JSONResponse:
+    """Pydantic's errors without the offending input (which may be NaN, and JSON has no NaN)."""
+    assert isinstance(exc, RequestValidationError)
+    detail = [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]
+    return JSONResponse(status_code=422, content={"detail": detail})
+
+
 def not_found_response(_request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse(status_code=404, content={"detail": str(exc)})
 
@@ -42,6 +50,7 @@ def conflict_response(_request: Request, exc: Exception) -> JSONResponse:
 
 
 def install(app: FastAPI) -> None:
+    app.add_exception_handler(RequestValidationError, validation_response)
     app.add_exception_handler(InvalidInput, invalid_input_response)
     app.add_exception_handler(NotFound, not_found_response)
     app.add_exception_handler(Conflict, conflict_response)

@@ -117,9 +117,9 @@ def wait_until_stopped(session: Session, job_id: str, timeout: float) -> JobReco
     """Re-read the job until it is no longer running (the worker stops it) or ``timeout`` s pass."""
     deadline = time.monotonic() + timeout
     while True:
-        session.commit()
         job = get_job(session, job_id)
         session.refresh(job)
+        session.commit()  # never hold a transaction while waiting: on SQLite it would block the worker
         if JobStatus(job.status).is_terminal or time.monotonic() >= deadline:
             return job
         time.sleep(0.1)
