@@ -184,6 +184,7 @@ def main() -> None:
     parser.add_argument("--scenarios", nargs="+", default=["paper-exp1", "paper-exp2"])
     parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--out", type=Path, help="write the tables and raw numbers as JSON")
+    parser.add_argument("--speed-only", action="store_true", help="only throughput and planner latency")
     args = parser.parse_args()
 
     print("## Tabular throughput (one core, 20,000-episode protocol, median of 3 seeds)\n")
@@ -196,6 +197,11 @@ def main() -> None:
     print("| scenario | starts | seconds (median) | seconds (max) |\n|---|---|---|---|")
     for r in pl:
         print(f"| {r['scenario']} | {r['starts']} | {r['seconds_median']:.2f} | {r['seconds_max']:.2f} |")
+    if args.speed_only:
+        if args.out:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps({"throughput": tp, "planner": pl}, indent=1))
+        return
 
     jobs = [(s, a, "energy", seed, args.episodes) for s in args.scenarios for a in args.algorithms for seed in range(args.seeds)]
     jobs += [(s, a, "lan", seed, args.episodes) for s in args.scenarios for a in args.algorithms for seed in range(args.lan_seeds)]
