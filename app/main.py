@@ -8,10 +8,12 @@ import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 
 from app.api import errors
+from app.api.middleware import BodySizeLimit
 from app.api.routes import batches, fields, health, jobs
+from app.api.security import require_api_key
 from app.services.demo import ensure_demo
 from app.services.paths import RouteService
 from app.settings import Settings, get_settings
@@ -61,6 +63,8 @@ def create_app(settings: Settings | None = None, run_worker: bool | None = None)
         lifespan=lifespan,
     )
     errors.install(app)
-    for router in (health.router, fields.router, jobs.router, batches.router):
-        app.include_router(router)
+    app.add_middleware(BodySizeLimit, max_body_bytes=settings.max_body_bytes, max_upload_bytes=settings.max_upload_bytes)
+    app.include_router(health.router)
+    for router in (fields.router, jobs.router, batches.router):
+        app.include_router(router, dependencies=[Depends(require_api_key)], responses=errors.ERROR_RESPONSES)
     return app

@@ -40,6 +40,12 @@ class Settings(BaseSettings):
     max_batch_jobs: int = Field(default=200, ge=1, description="Cap on the jobs of one batch.")
     max_starts: int = Field(default=1000, ge=1, description="Cap on starts per path query.")
     cache_size: int = Field(default=64, ge=1, description="Policies, worlds and planners kept in memory.")
+    max_grid_cells: int = Field(default=250_000, ge=4, description="Cap on a tabular state grid (hyperparameters grid_x * grid_y).")
+    max_polygon_vertices: int = Field(default=256, ge=3, description="Cap on the vertices of one obstacle polygon.")
+    max_obstacle_vertices: int = Field(default=2048, ge=3, description="Cap on the vertices of all obstacles of one request.")
+    max_body_bytes: int = Field(default=2 * 1024 * 1024, ge=1024, description="Cap on a request body (JSON).")
+    max_upload_bytes: int = Field(default=64 * 1024 * 1024, ge=1024, description="Cap on a multipart upload (a NetCDF file).")
+    api_keys: str = Field(default="", description="Comma-separated API keys; when set, every POST/DELETE needs one as X-API-Key.")
     demo_field: bool = Field(default=True, description="Create the paper's Exp 1 field on start-up.")
     demo_job: bool = Field(default=True, description="Queue a Q-learning job on the demo field when it is first created.")
 
@@ -54,6 +60,11 @@ class Settings(BaseSettings):
     @property
     def is_sqlite(self) -> bool:
         return self.database_url.startswith("sqlite")
+
+    @property
+    def api_key_set(self) -> frozenset[str]:
+        """The configured API keys; empty = writes are open (the embedded default)."""
+        return frozenset(key.strip() for key in self.api_keys.split(",") if key.strip())
 
 
 @lru_cache

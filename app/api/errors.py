@@ -1,4 +1,5 @@
-"""Errors to HTTP, once: InvalidInput -> 422 naming the field, NotFound -> 404, Conflict -> 409.
+"""Errors to HTTP, once: InvalidInput -> 422 naming the field, NotFound -> 404, Conflict -> 409,
+a lost database connection -> 503 with ``code: database_unavailable`` (the client may retry).
 
 The 422 body has FastAPI's own validation shape, so clients read one format:
 ``{"detail": [{"loc": ["body", "obstacles", 0], "msg": "...", "type": "invalid_input"}]}``.
@@ -11,6 +12,8 @@ import re
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from sqlalchemy import exc as sa_exc
 
 from app.domain.errors import InvalidInput
 from app.services.errors import Conflict, NotFound
@@ -49,8 +52,44 @@ def conflict_response(_request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse(status_code=409, content={"detail": str(exc)})
 
 
+class Message(BaseModel):
+    """An error answer other than a validation error."""
+
+    detail: str
+
+
+class Unavailable(Message):
+    """A transient failure: ``code`` says which dependency, the client may retry after ``Retry-After`` s."""
+
+    code: str
+
+
+RETRY_AFTER_S = 2
+
+ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
+    401: {"model": Message, "description": "API keys are configured and X-API-Key is missing (writes only)"},
+    403: {"model": Message, "description": "X-API-Key is not a configured key (writes only)"},
+    404: {"model": Message, "description": "no such field, job or batch"},
+    409: {"model": Message, "description": "the resource's state does not allow this yet"},
+    503: {"model": Unavailable, "description": "the database is unreachable; retry later"},
+}
+"""Documented on every /v1 route so clients (and schema fuzzers) know every answer they may get."""
+
+
+def database_unavailable_response(_request: Request, exc: Exception) -> JSONResponse:
+    """The database went away (restart, failover, network): 503, never 500, so clients retry."""
+    reason = type(getattr(exc, "orig", None) or exc).__name__
+    return JSONResponse(
+        status_code=503,
+        content={"detail": f"the database is unavailable ({reason}); retry shortly", "code": "database_unavailable"},
+        headers={"Retry-After": str(RETRY_AFTER_S)},
+    )
+
+
 def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, validation_response)
     app.add_exception_handler(InvalidInput, invalid_input_response)
     app.add_exception_handler(NotFound, not_found_response)
     app.add_exception_handler(Conflict, conflict_response)
+    for lost in (sa_exc.OperationalError, sa_exc.InterfaceError, sa_exc.TimeoutError):
+        app.add_exception_handler(lost, database_unavailable_response)

@@ -18,6 +18,7 @@ from app.domain.errors import InvalidInput
 from app.domain.navigation.rewards import Reward
 from app.schemas.jobs import JobCreate, Problem
 from app.services.errors import NotFound
+from app.services.limits import check_obstacles, check_state_grid
 from app.services.problems import resolve_field, resolve_problem
 from app.settings import Settings
 from app.storage.blobs import get_blob
@@ -35,6 +36,8 @@ def check_training(settings: Settings, algorithm: Algorithm, body: Problem) -> d
     """Episodes within the cap and hyperparameters known to ``algorithm``; returns the overrides."""
     if body.episodes > settings.max_episodes:
         raise InvalidInput("episodes", f"at most {settings.max_episodes} episodes (FLOWROUTE_MAX_EPISODES), got {body.episodes}")
+    check_obstacles(settings, body.obstacles)
+    check_state_grid(settings, body.hyperparameters)
     for key, value in body.hyperparameters.items():
         if isinstance(value, float) and not math.isfinite(value):
             raise InvalidInput(f"hyperparameters.{key}", "must be a finite number")

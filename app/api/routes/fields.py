@@ -6,12 +6,13 @@ from typing import Any
 
 from fastapi import APIRouter, Query, Response, status
 
-from app.api.deps import RoutesDep, SessionDep
+from app.api.deps import RoutesDep, SessionDep, SettingsDep
 from app.schemas.common import ListOf
 from app.schemas.fields import FieldCreate, FieldPublic, GridOut, PlanRequest
 from app.schemas.paths import PathsOut
 from app.services import fields as svc
 from app.services.fields import MAX_GRID_SAMPLES
+from app.services.limits import check_obstacles
 
 router = APIRouter(prefix="/v1/fields", tags=["fields"])
 
@@ -54,6 +55,7 @@ def get_grid(
 
 
 @router.post("/{field_id}/plan", response_model=PathsOut)
-def plan(field_id: str, body: PlanRequest, session: SessionDep, routes: RoutesDep) -> Any:
+def plan(field_id: str, body: PlanRequest, session: SessionDep, routes: RoutesDep, settings: SettingsDep) -> Any:
     """The full-knowledge planner's minimum-effort routes (effort_ratio 1), no training needed."""
+    check_obstacles(settings, body.obstacles)
     return {"paths": routes.field_plan(session, field_id, body)}
