@@ -58,7 +58,7 @@ class Sandbox:
     """``flowroute serve`` on a free port with its own SQLite file, no demo field, and an HTTP client."""
 
     def __init__(self, log_path: Path | None = None) -> None:
-        self._tmp = tempfile.TemporaryDirectory(prefix="flowroute-viewer-")
+        self._tmp = tempfile.TemporaryDirectory(prefix="frv-")  # short: Ray puts unix sockets under it
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         env = {
@@ -66,7 +66,11 @@ class Sandbox:
             "DATABASE_URL": f"sqlite:///{self._tmp.name}/flowroute.db",
             "FLOWROUTE_DEMO_FIELD": "false",
             "FLOWROUTE_DEMO_JOB": "false",
+            # Ray's own temp dir: otherwise the worker's ray.init() finds another local Ray (another
+            # service or test on the machine) through /tmp/ray and tries to join it.
+            "RAY_TMPDIR": self._tmp.name,
         }
+        env.pop("RAY_ADDRESS", None)
         log = open(log_path or Path(self._tmp.name) / "serve.log", "wb")  # noqa: SIM115 - lives as long as the process
         self._log = log
         self.process = subprocess.Popen(
@@ -107,7 +111,16 @@ class Sandbox:
             response = self.http.post("/v1/jobs", json=body)
             response.raise_for_status()
             ids.append(response.json()["id"])
+        return self._wait(ids, timeout)
 
+    def train_batch(self, field_id: str, spec: dict[str, Any], batch: dict[str, Any], timeout: float = 300.0) -> list[dict[str, Any]]:
+        """Submit a batch (algorithms x rewards x seeds) and wait until all its jobs succeed."""
+        body = {"field_id": field_id, "goal": spec["goal"], "obstacles": spec.get("obstacles", []), **batch}
+        response = self.http.post("/v1/batches", json=body)
+        response.raise_for_status()
+        return self._wait(response.json()["job_ids"], timeout)
+
+    def _wait(self, ids: list[str], timeout: float) -> list[dict[str, Any]]:
         def finished() -> list[dict[str, Any]] | None:
             jobs = [self.http.get(f"/v1/jobs/{i}").json() for i in ids]
             if failed := [j for j in jobs if j["status"] in ("failed", "cancelled")]:
