@@ -55,8 +55,22 @@ class BodySizeLimit:
         setting = "FLOWROUTE_MAX_UPLOAD_BYTES" if upload else "FLOWROUTE_MAX_BODY_BYTES"
         what = "upload" if upload else "request body"
         detail: list[dict[str, Any]] = [
-            {"loc": ["body", "file"] if upload else ["body"], "msg": f"the {what} is over {limit} bytes ({setting}); got {size}+", "type": "too_large"}
+            {
+                "loc": ["body", "file"] if upload else ["body"],
+                "msg": f"the {what} is over {limit} bytes ({setting}); got {size}+",
+                "type": "too_large",
+            }
         ]
         payload = json.dumps({"detail": detail}).encode()
-        await send({"type": "http.response.start", "status": 422, "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(payload)).encode()), (b"connection", b"close")]})
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 422,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(payload)).encode()),
+                    (b"connection", b"close"),
+                ],
+            }
+        )
         await send({"type": "http.response.body", "body": payload})

@@ -21,6 +21,10 @@ def require_api_key(request: Request, key: str | None = Security(_header)) -> No
     if not keys or request.method not in WRITE_METHODS:
         return
     if not key:
-        raise HTTPException(status_code=401, detail=f"this server requires an API key for writes: send it as {API_KEY_HEADER}", headers={"WWW-Authenticate": API_KEY_HEADER})
+        raise HTTPException(
+            status_code=401,
+            detail=f"this server requires an API key for writes: send it as {API_KEY_HEADER}",
+            headers={"WWW-Authenticate": API_KEY_HEADER},
+        )
     if not any(hmac.compare_digest(key.encode(), k.encode()) for k in keys):
         raise HTTPException(status_code=403, detail="the API key is not valid")

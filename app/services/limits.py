@@ -35,10 +35,14 @@ def check_obstacles(settings: Settings, obstacles: Any, where: str = "obstacles"
     total = 0
     for name, count in _rings(obstacles, where):
         if count > settings.max_polygon_vertices:
-            raise InvalidInput(name, f"a polygon has at most {settings.max_polygon_vertices} vertices (FLOWROUTE_MAX_POLYGON_VERTICES), got {count}")
+            raise InvalidInput(
+                name, f"a polygon has at most {settings.max_polygon_vertices} vertices (FLOWROUTE_MAX_POLYGON_VERTICES), got {count}"
+            )
         total += count
     if total > settings.max_obstacle_vertices:
-        raise InvalidInput(where, f"at most {settings.max_obstacle_vertices} vertices in all (FLOWROUTE_MAX_OBSTACLE_VERTICES), got {total}")
+        raise InvalidInput(
+            where, f"at most {settings.max_obstacle_vertices} vertices in all (FLOWROUTE_MAX_OBSTACLE_VERTICES), got {total}"
+        )
 
 
 def check_state_grid(settings: Settings, hyperparameters: dict[str, Any]) -> None:
@@ -48,4 +52,6 @@ def check_state_grid(settings: Settings, hyperparameters: dict[str, Any]) -> Non
     if not all(isinstance(n, int) and not isinstance(n, bool) for n in (nx, ny)):
         return  # the algorithm's own config check names the malformed value
     if nx * ny > settings.max_grid_cells:
-        raise InvalidInput("hyperparameters.grid_x", f"grid_x * grid_y is {nx * ny}; at most {settings.max_grid_cells} cells (FLOWROUTE_MAX_GRID_CELLS)")
+        raise InvalidInput(
+            "hyperparameters.grid_x", f"grid_x * grid_y is {nx * ny}; at most {settings.max_grid_cells} cells (FLOWROUTE_MAX_GRID_CELLS)"
+        )
