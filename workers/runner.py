@@ -43,14 +43,17 @@ class Running:
 
 
 def ensure_ray(settings: Settings) -> bool:
-    """Connect to ``RAY_ADDRESS`` or start a small local Ray; True if this call started it."""
+    """Connect to ``RAY_ADDRESS`` or start a small local Ray; True if this call started it.
+
+    ``address="local"``: without it Ray would join any cluster a ``ray start`` left on this machine.
+    """
     if ray.is_initialized():
         return False
     common: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
     if settings.ray_address:
         ray.init(address=settings.ray_address, **common)
     else:
-        ray.init(num_cpus=settings.ray_num_cpus, include_dashboard=False, object_store_memory=LOCAL_RAY_OBJECT_STORE, **common)
+        ray.init(address="local", num_cpus=settings.ray_num_cpus, include_dashboard=False, object_store_memory=LOCAL_RAY_OBJECT_STORE, **common)
     return True
 
 
