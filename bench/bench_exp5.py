@@ -6,8 +6,8 @@ Scenario ``scenarios/exp5-santos.json``: GLORYS12V1 surface currents of 2016-09-
 lon -50..-40, lat -30..-25 (the shared file ``../shared/data``), land as obstacles, a goal
 off Paranagua and four open-water starts. Prints load time, grid size, planner routes, and
 per (algorithm, reward): training time, effort / travel time / effort_ratio per start, and
-the energy-vs-lan comparison. DQN rewards are scaled by ``3 m / step_length`` on top of the
-default ``reward_scale`` so the network sees the same magnitudes as on the paper's 3 m steps.
+the energy-vs-lan comparison. DQN rewards are brought to the paper scenarios' magnitudes by
+the default ``auto_reward_scale``.
 """
 
 from __future__ import annotations
@@ -22,12 +22,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from app.domain.algorithms.dqn import DQNConfig
 from app.domain.algorithms.planner import Planner
 from app.domain.algorithms.training import Algorithm, train
-from app.domain.cmems import scenario_field
 from app.domain.experiments import attach_effort_ratios, load_scenario
 from app.domain.fields.gridded import GriddedField
+from app.domain.fields.netcdf import scenario_field
 from app.domain.geo import xy_to_lonlat
 from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.rewards import Reward
@@ -117,11 +116,10 @@ def main(argv: list[str] | None = None) -> int:
         for algorithm_name in args.algorithms:
             algorithm = Algorithm.parse(algorithm_name)
             episodes = args.episodes if algorithm.is_tabular or args.dqn_episodes is None else args.dqn_episodes
-            overrides = None if algorithm.is_tabular else {"reward_scale": DQNConfig().reward_scale * 3.0 / world.vessel.step_length}
             seeds_paths: list[list[PathResult]] = []
             seconds: list[float] = []
             for seed in range(args.seeds):
-                result = train(world, algorithm, reward, episodes, seed, hyperparameters=overrides)
+                result = train(world, algorithm, reward, episodes, seed, hyperparameters=None)
                 seconds.append(result.wall_seconds)
                 seeds_paths.append(attach_effort_ratios(rollout(world, result.policy, scenario.starts), planner))
             # Mean over seeds, start by start (a PathResult per start carrying the means).
@@ -146,7 +144,10 @@ def main(argv: list[str] | None = None) -> int:
             travel = float(np.mean([p.time for p in mean_paths]))
             summary[(algorithm.value, reward.value)] = (ratio, effort, travel)
             per_run[(algorithm.value, reward.value)] = mean_paths
-            print(f"| {algorithm.value} | {reward.value} | {np.mean(seconds):.1f} | {_cells(mean_paths)} | {_ratio_text(ratio, mean_paths)} |", flush=True)
+            print(
+                f"| {algorithm.value} | {reward.value} | {np.mean(seconds):.1f} | {_cells(mean_paths)} | {_ratio_text(ratio, mean_paths)} |",
+                flush=True,
+            )
             paths_json = [[p.to_dict() for p in sp] for sp in seeds_paths]
             run = {"algorithm": algorithm.value, "reward": reward.value, "episodes": episodes, "train_s": seconds, "paths": paths_json}
             report["runs"].append(run)
@@ -168,7 +169,9 @@ def main(argv: list[str] | None = None) -> int:
             ee, et = np.mean([e[i].effort for i in both]), np.mean([e[i].time for i in both])
             le, lt = np.mean([lan[i].effort for i in both]), np.mean([lan[i].time for i in both])
             lower, longer = "yes" if ee < le else "no", "yes" if et > lt else "no"
-            print(f"| {algorithm_name} | {len(both)} | {ee / EFFORT_UNIT:.3f}, {et / 3600:.0f} | {le / EFFORT_UNIT:.3f}, {lt / 3600:.0f} | {lower} | {longer} |")
+            print(
+                f"| {algorithm_name} | {len(both)} | {ee / EFFORT_UNIT:.3f}, {et / 3600:.0f} | {le / EFFORT_UNIT:.3f}, {lt / 3600:.0f} | {lower} | {longer} |"
+            )
     for label, runs in (("best", summary), ("best with the energy reward", {k: v for k, v in summary.items() if k[1] == "energy"})):
         if runs:
             (algorithm_name, reward_name), (ratio, _, _) = min(runs.items(), key=lambda kv: kv[1][0])

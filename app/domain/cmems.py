@@ -34,7 +34,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -50,8 +50,6 @@ from app.domain.cmems_errors import (
     ServiceUnavailable,
 )
 from app.domain.errors import FlowRouteError, InvalidInput
-from app.domain.experiments import field_loaders
-from app.domain.fields.base import FlowField
 from app.domain.fields.netcdf import DEFAULT_MAX_CELLS, ImportedField, from_dataset, open_current_file, parse_time
 from app.domain.geo import BBox, parse_bbox
 
@@ -124,7 +122,7 @@ class CmemsRequest:
             raise InvalidInput("depth", "must be a finite depth in metres (positive down)")
         names = tuple(self.variables)
         if len(names) < 2 or not all(isinstance(v, str) and _ID_PATTERN.match(v) for v in names):
-            raise InvalidInput("variables", "must name the eastward and northward components, e.g. [\"uo\", \"vo\"]")
+            raise InvalidInput("variables", 'must name the eastward and northward components, e.g. ["uo", "vo"]')
         object.__setattr__(self, "variables", names)
 
     @property
@@ -395,34 +393,3 @@ def load_cmems_field(
     imported = open_current_file(path, request.bbox, request.time, request.depth, max_cells, time_tolerance(request.dataset_id))
     meta = replace(imported.metadata, source=f"cmems:{request.dataset_id}")
     return ImportedField(imported.field, meta), path
-
-
-def scenario_field(spec: dict[str, Any], base_dir: Path) -> FlowField:
-    """Scenario loader for ``"field": {"netcdf": FILE, "bbox": [...], "time": ..., "depth": ...}``.
-
-    ``FILE`` is relative to the scenario file; errors name ``scenario.field.<key>``.
-    """
-    names = {"file": "netcdf"}
-    raw_path = spec.get("netcdf")
-    if not isinstance(raw_path, str) or not raw_path:
-        raise InvalidInput("scenario.field.netcdf", "must be the path of a NetCDF file (relative to the scenario)")
-    if "bbox" not in spec:
-        raise InvalidInput("scenario.field.bbox", "missing: [lon_min, lat_min, lon_max, lat_max]")
-    unknown = sorted(set(spec) - {"netcdf", "bbox", "time", "depth", "max_cells"})
-    if unknown:
-        raise InvalidInput(f"scenario.field.{unknown[0]}", "unknown key; known: netcdf, bbox, time, depth, max_cells")
-    try:
-        depth = spec.get("depth")
-        if depth is not None and (isinstance(depth, bool) or not isinstance(depth, (int, float))):
-            raise InvalidInput("depth", "must be a number (m)")
-        max_cells = spec.get("max_cells", DEFAULT_MAX_CELLS)
-        if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 4:
-            raise InvalidInput("max_cells", "must be an integer of at least 4")
-        imported = open_current_file((Path(base_dir) / raw_path).resolve(), spec["bbox"], spec.get("time"), depth, max_cells)
-    except InvalidInput as exc:
-        raise InvalidInput(f"scenario.field.{names.get(exc.field, exc.field)}", exc.reason) from None
-    # GriddedField is a FlowField; the cast only bridges the Protocol's settable ``bounds``.
-    return cast("FlowField", imported.field)
-
-
-field_loaders["netcdf"] = scenario_field

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
@@ -16,15 +15,11 @@ from scipy import stats
 from app.domain.errors import InvalidInput
 from app.domain.fields.base import Bounds, FloatArray, FlowField
 from app.domain.fields.lamb import LambField, Vortex
+from app.domain.geo import resolve_geographic_keys
 from app.domain.navigation.obstacles import Polygon, validate_polygon
 from app.domain.navigation.paths import PathResult
 from app.domain.navigation.vessel import Vessel, default_step_length
 from app.domain.navigation.world import DEFAULT_MAX_STEPS, World
-
-FieldLoader = Callable[[dict[str, Any], Path], FlowField]
-"""Builds a non-analytic field from a scenario's ``"field"`` object (set by the CMEMS module)."""
-
-field_loaders: dict[str, FieldLoader] = {}
 
 
 @dataclass(frozen=True)
@@ -62,12 +57,14 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
     if not isinstance(data, dict):
         raise InvalidInput("scenario", "must be a JSON object")
     name = str(data.get("name", "scenario"))
+    data = resolve_geographic_keys(data)
     if "field" in data:
         spec = data["field"]
-        kind = next((key for key in field_loaders if isinstance(spec, dict) and key in spec), None)
-        if kind is None:
-            raise InvalidInput("scenario.field", f"unsupported field; known kinds: {', '.join(field_loaders) or 'none'}")
-        flow = field_loaders[kind](spec, base_dir)
+        if not isinstance(spec, dict) or "netcdf" not in spec:
+            raise InvalidInput("scenario.field", 'unsupported field; known: {"netcdf": FILE, "bbox": [...], "time": ...}')
+        from app.domain.fields.netcdf import scenario_field  # xarray loads only for real-data scenarios
+
+        flow: FlowField = scenario_field(spec, base_dir)
     else:
         raw_bounds = data.get("bounds")
         if not isinstance(raw_bounds, dict):

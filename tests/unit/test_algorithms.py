@@ -156,3 +156,18 @@ def test_unknown_algorithm_and_reward() -> None:
 def test_smooth_is_a_trailing_mean() -> None:
     values = np.arange(10.0)
     assert np.allclose(smooth(values, 3), [0, 0.5, 1, 2, 3, 4, 5, 6, 7, 8])
+
+
+def test_auto_reward_scale_is_the_papers_on_the_paper_scenarios() -> None:
+    from app.domain.algorithms.dqn import auto_reward_scale
+    from app.domain.experiments import load_scenario
+    from tests.conftest import SCENARIOS
+
+    world = load_scenario(SCENARIOS / "paper-exp1.json").world
+    assert auto_reward_scale(world, Reward.ENERGY) == pytest.approx(0.01)
+    assert auto_reward_scale(world, Reward.LAN) == pytest.approx(0.01)
+    # A 10x longer step (10x dt at the same speed) gets a 10x smaller scale.
+    from app.domain.navigation.vessel import Vessel
+
+    big = World(world.flow, world.goal, Vessel(step_length=30.0), goal_radius=3.0)
+    assert auto_reward_scale(big, Reward.ENERGY) == pytest.approx(0.001)

@@ -59,8 +59,8 @@ class DQNConfig:
     """Gradient steps per batched environment step."""
     learning_starts: int = 1_000
     """Transitions collected before the first update."""
-    reward_scale: float = 0.01
-    """Rewards are multiplied by this for the network (keeps Q-values near 1)."""
+    reward_scale: float | None = None
+    """Rewards are multiplied by this for the network; None = ``auto_reward_scale`` (0.01 on the paper's scenarios)."""
     double: bool = False
     """Use the online network to pick the next action (Double DQN)."""
     huber: bool = True
@@ -77,6 +77,8 @@ class DQNConfig:
             raise InvalidInput("hyperparameters.gamma", "must be in (0, 1]")
         if not (0 <= self.epsilon <= 1):
             raise InvalidInput("hyperparameters.epsilon", "must be in [0, 1]")
+        if self.reward_scale is not None and not self.reward_scale > 0:
+            raise InvalidInput("hyperparameters.reward_scale", "must be positive (or null for automatic)")
         if self.tau > 1:
             raise InvalidInput("hyperparameters.tau", "must be at most 1")
 
@@ -115,6 +117,19 @@ class ReplayBuffer:
         return self.obs[idx], self.actions[idx], self.rewards[idx], self.next_obs[idx], self.dones[idx]
 
 
+def auto_reward_scale(world: World, reward: Reward) -> float:
+    """Bring a problem's rewards to the paper scenarios' scale, where 0.01 keeps Q-values near 1.
+
+    The energy reward is in effort units: one still-water step costs ``kappa V^beta dt`` (3 on
+    the paper's 3 m steps at 1 m/s, about 16,700 on a 1/12 degree CMEMS region). The ``lan``
+    reward is in meters of distance to the goal, so it scales with the step length (3 m there).
+    """
+    v = world.vessel
+    if reward is Reward.ENERGY:
+        return 0.03 / (v.kappa * v.speed**v.beta * v.dt)
+    return 0.03 / v.step_length
+
+
 def pick_device(name: str = "auto") -> torch.device:
     """CUDA when asked for (or ``auto`` and available), else the CPU."""
     if name == "auto":
@@ -144,6 +159,7 @@ def train_dqn(
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=cfg.lr)
     online_params: list[torch.Tensor] = list(q_network.parameters())
+    reward_scale = cfg.reward_scale if cfg.reward_scale is not None else auto_reward_scale(world, reward)
     tau_per_update = 1.0 - (1.0 - cfg.tau) ** (cfg.num_envs / (cfg.updates_per_step * cfg.target_every))
     target_params: list[torch.Tensor] = list(target_network.parameters())
     buffer = ReplayBuffer(cfg.buffer_size, dev)
@@ -161,7 +177,7 @@ def train_dqn(
         explore = rng.random(cfg.num_envs) < cfg.epsilon
         actions = np.where(explore, rng.integers(0, 16, cfg.num_envs), greedy)
         res = env.step(actions)
-        buffer.add(obs, actions, res.rewards * cfg.reward_scale, normalise(bounds, res.positions), res.done)
+        buffer.add(obs, actions, res.rewards * reward_scale, normalise(bounds, res.positions), res.done)
         ep_return += res.rewards
         for n in np.flatnonzero(res.done):
             if log.done < episodes:
@@ -196,6 +212,10 @@ def train_dqn(
             log.report(callback)
     log.report(callback)
     algorithm = "dueling_dqn" if dueling else "dqn"
-    meta: dict[str, object] = {"algorithm": algorithm, "reward": reward.value, "hyperparameters": cfg.to_dict()}
+    meta: dict[str, object] = {
+        "algorithm": algorithm,
+        "reward": reward.value,
+        "hyperparameters": {**cfg.to_dict(), "reward_scale": reward_scale},
+    }
     policy = q_network.to_policy(bounds, meta)
     return TrainResult(policy, log, time.perf_counter() - start)

@@ -354,3 +354,30 @@ def open_current_file(
     ds, label = _open(source)
     with ds:
         return from_dataset(ds, bbox, time, depth, max_cells, label, time_tolerance)
+
+
+def scenario_field(spec: dict[str, Any], base_dir: Path) -> GriddedField:
+    """Scenario loader for ``"field": {"netcdf": FILE, "bbox": [...], "time": ..., "depth": ...}``.
+
+    ``FILE`` is relative to the scenario file; errors name ``scenario.field.<key>``.
+    """
+    names = {"file": "netcdf"}
+    raw_path = spec.get("netcdf")
+    if not isinstance(raw_path, str) or not raw_path:
+        raise InvalidInput("scenario.field.netcdf", "must be the path of a NetCDF file (relative to the scenario)")
+    if "bbox" not in spec:
+        raise InvalidInput("scenario.field.bbox", "missing: [lon_min, lat_min, lon_max, lat_max]")
+    unknown = sorted(set(spec) - {"netcdf", "bbox", "time", "depth", "max_cells"})
+    if unknown:
+        raise InvalidInput(f"scenario.field.{unknown[0]}", "unknown key; known: netcdf, bbox, time, depth, max_cells")
+    try:
+        depth = spec.get("depth")
+        if depth is not None and (isinstance(depth, bool) or not isinstance(depth, (int, float))):
+            raise InvalidInput("depth", "must be a number (m)")
+        max_cells = spec.get("max_cells", DEFAULT_MAX_CELLS)
+        if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 4:
+            raise InvalidInput("max_cells", "must be an integer of at least 4")
+        imported = open_current_file((Path(base_dir) / raw_path).resolve(), spec["bbox"], spec.get("time"), depth, max_cells)
+    except InvalidInput as exc:
+        raise InvalidInput(f"scenario.field.{names.get(exc.field, exc.field)}", exc.reason) from None
+    return imported.field
