@@ -100,6 +100,21 @@ def throughput(episodes: int, repeats: int) -> list[dict[str, Any]]:
     return rows
 
 
+def dqn_wall_time(episodes: int) -> list[dict[str, Any]]:
+    """One seed of each network learner on Exp 1, alone on the machine (2 torch threads)."""
+    import torch
+
+    torch.set_num_threads(2)
+    world = load_scenario(SCENARIOS / "paper-exp1.json").world
+    rows = []
+    for algorithm in (Algorithm.DQN, Algorithm.DUELING_DQN):
+        result = train(world, algorithm, Reward.ENERGY, episodes, 0)
+        rows.append(
+            {"algorithm": algorithm.value, "episodes": episodes, "wall_seconds": result.wall_seconds, "env_steps": result.log.env_steps}
+        )
+    return rows
+
+
 def planner_latency(repeats: int) -> list[dict[str, Any]]:
     rows = []
     for name in ("paper-exp1", "paper-exp2"):
@@ -184,7 +199,7 @@ def main() -> None:
     parser.add_argument("--scenarios", nargs="+", default=["paper-exp1", "paper-exp2"])
     parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--out", type=Path, help="write the tables and raw numbers as JSON")
-    parser.add_argument("--speed-only", action="store_true", help="only throughput and planner latency")
+    parser.add_argument("--speed-only", action="store_true", help="only throughput, planner latency and DQN time per seed")
     args = parser.parse_args()
 
     print("## Tabular throughput (one core, 20,000-episode protocol, median of 3 seeds)\n")
@@ -198,9 +213,14 @@ def main() -> None:
     for r in pl:
         print(f"| {r['scenario']} | {r['starts']} | {r['seconds_median']:.2f} | {r['seconds_max']:.2f} |")
     if args.speed_only:
+        print("\n## DQN / Dueling DQN: one 20,000-episode seed on Exp 1, alone, CPU (2 torch threads)\n")
+        dq = dqn_wall_time(args.episodes)
+        print("| algorithm | seconds | env steps | env steps/s |\n|---|---|---|---|")
+        for r in dq:
+            print(f"| {r['algorithm']} | {r['wall_seconds']:.1f} | {r['env_steps']:,} | {r['env_steps'] / r['wall_seconds']:,.0f} |")
         if args.out:
             args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(json.dumps({"throughput": tp, "planner": pl}, indent=1))
+            args.out.write_text(json.dumps({"throughput": tp, "planner": pl, "dqn": dq}, indent=1))
         return
 
     jobs = [(s, a, "energy", seed, args.episodes) for s in args.scenarios for a in args.algorithms for seed in range(args.seeds)]
