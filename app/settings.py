@@ -46,6 +46,8 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(default=2 * 1024 * 1024, ge=1024, description="Cap on a request body (JSON).")
     max_upload_bytes: int = Field(default=64 * 1024 * 1024, ge=1024, description="Cap on a multipart upload (a NetCDF file).")
     api_keys: str = Field(default="", description="Comma-separated API keys; when set, every POST/DELETE needs one as X-API-Key.")
+    viewer: bool = Field(default=True, description="`flowroute serve` also starts the map viewer.")
+    viewer_port: int = Field(default=8080, ge=1, le=65535, description="Port of the viewer started by `flowroute serve`.")
     demo_field: bool = Field(default=True, description="Create the paper's Exp 1 field on start-up.")
     demo_job: bool = Field(default=True, description="Queue a Q-learning job on the demo field when it is first created.")
 

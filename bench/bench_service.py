@@ -45,7 +45,7 @@ def free_port() -> int:
 def start_server(env: dict[str, str], log: Path) -> tuple[subprocess.Popen[bytes], str]:
     port = free_port()
     proc = subprocess.Popen(
-        [FLOWROUTE, "serve", "--port", str(port)], env={**os.environ, **env}, stdout=log.open("ab"), stderr=subprocess.STDOUT
+        [FLOWROUTE, "serve", "--no-viewer", "--port", str(port)], env={**os.environ, **env}, stdout=log.open("ab"), stderr=subprocess.STDOUT
     )
     url = f"http://127.0.0.1:{port}"
     for _ in range(600):

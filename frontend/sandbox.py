@@ -66,6 +66,7 @@ class Sandbox:
             "DATABASE_URL": f"sqlite:///{self._tmp.name}/flowroute.db",
             "FLOWROUTE_DEMO_FIELD": "false",
             "FLOWROUTE_DEMO_JOB": "false",
+            "FLOWROUTE_VIEWER": "false",  # the tests start their own viewer
             # Ray's own temp dir: otherwise the worker's ray.init() finds another local Ray (another
             # service or test on the machine) through /tmp/ray and tries to join it.
             "RAY_TMPDIR": self._tmp.name,

@@ -17,13 +17,29 @@ def _logging() -> None:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    """API + embedded worker; migrations run in the app's start-up; uvicorn turns SIGTERM into a clean shutdown."""
+    """API + embedded worker + viewer; migrations run in the app's start-up; SIGTERM shuts down cleanly.
+
+    The viewer is a thin HTTP client of this API, started first (it retries until the API answers)
+    and stopped after uvicorn returns.
+    """
     import uvicorn
 
     from app.main import create_app
 
     _logging()
-    uvicorn.run(create_app(get_settings()), host=args.host, port=args.port, log_level="warning", access_log=False)
+    settings = get_settings()
+    viewer = None
+    if settings.viewer and not args.no_viewer:
+        from frontend.app import start_viewer
+
+        api_host = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
+        viewer = start_viewer(f"http://{api_host}:{args.port}", host=args.host, port=args.viewer_port or settings.viewer_port)
+        logging.getLogger("flowroute.serve").info("viewer on %s", viewer.url)
+    try:
+        uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False)
+    finally:
+        if viewer is not None:
+            viewer.stop()
     return 0
 
 
@@ -63,9 +79,11 @@ def cmd_db_upgrade(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any) -> None:
-    p = sub.add_parser("serve", help="run the HTTP API with an embedded worker")
-    p.add_argument("--host", default="127.0.0.1")
+    p = sub.add_parser("serve", help="run the HTTP API with an embedded worker and the map viewer")
+    p.add_argument("--host", default="127.0.0.1", help="interface of the API and the viewer")
     p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--viewer-port", type=int, default=0, help="viewer port (default FLOWROUTE_VIEWER_PORT, 8080)")
+    p.add_argument("--no-viewer", action="store_true", help="do not start the viewer (also FLOWROUTE_VIEWER=false)")
     p.set_defaults(handler=cmd_serve)
 
     p = sub.add_parser("worker", help="run a standalone training worker")
