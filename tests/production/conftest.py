@@ -126,7 +126,7 @@ class RayHead:
         pids = _descendants(self.proc.pid)
         try:
             os.killpg(self.proc.pid, signal.SIGTERM)
-            self.proc.wait(60)
+            self.proc.wait(15)  # whatever is still up after that is killed below
         except (ProcessLookupError, subprocess.TimeoutExpired):
             pass
         for pid in pids:  # anything of ours that left the process group
