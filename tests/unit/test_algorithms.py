@@ -171,3 +171,20 @@ def test_auto_reward_scale_is_the_papers_on_the_paper_scenarios() -> None:
 
     big = World(world.flow, world.goal, Vessel(step_length=30.0), goal_radius=3.0)
     assert auto_reward_scale(big, Reward.ENERGY) == pytest.approx(0.001)
+
+
+def test_compiled_tabular_rollout_equals_stepwise(corridor_world: World) -> None:
+    from app.domain.navigation.paths import stepwise_trace
+
+    result = train(corridor_world, Algorithm.QLEARNING, Reward.ENERGY, 6000, seed=0, hyperparameters={"grid_x": 30, "grid_y": 12})
+    policy = result.policy
+    assert isinstance(policy, TabularPolicy)
+    starts = np.random.default_rng(3).uniform([0.5, 0.5], [13.5, 11.5], (40, 2))
+    fast = policy.greedy_trace(corridor_world, starts)
+    slow = stepwise_trace(corridor_world, policy, starts)
+    assert np.array_equal(fast.steps, slow.steps) and np.array_equal(fast.reached, slow.reached)
+    assert np.array_equal(fast.moved, slow.moved)
+    assert np.allclose(fast.effort, slow.effort)
+    for n, s in enumerate(fast.steps):
+        assert np.allclose(fast.points[n, : s + 1], slow.points[n, : s + 1])
+    assert fast.reached.any() and (fast.steps > 1).all()

@@ -22,10 +22,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from app.domain.errors import InvalidInput
 from app.domain.fields.base import Bounds, FloatArray
+from app.domain.navigation import kernels as k
+from app.domain.navigation.paths import Trace
+from app.domain.navigation.world import World
 
 
 def cell_index(bounds: Bounds, shape: tuple[int, int], positions: FloatArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -45,6 +49,31 @@ def normalise(bounds: Bounds, positions: FloatArray) -> FloatArray:
     return (2.0 * (p - lo) / size - 1.0).astype(np.float32)
 
 
+@njit(cache=True)
+def _greedy_tabular(vort, grid, ggeom, obst, ogeom, params, dirs, q, nxc, nyc, starts, points, steps, effort, moved, reached):  # type: ignore[no-untyped-def]
+    """Greedy rollouts over a flat Q-table (nyc * nxc, 16); ties go to the lowest heading, like argmax."""
+    for n in range(starts.shape[0]):
+        x = starts[n, 0]
+        y = starts[n, 1]
+        points[n, 0, 0] = x
+        points[n, 0, 1] = y
+        for t in range(int(params[k.P_MAX_STEPS])):
+            s = k.grid_cell(params, nxc, nyc, x, y)
+            a = 0
+            for b in range(1, q.shape[1]):
+                if q[s, b] > q[s, a]:
+                    a = b
+            x, y, _r, e, blocked, rch, done = k.env_step(vort, grid, ggeom, obst, ogeom, params, dirs, x, y, a, t, k.REWARD_ENERGY)
+            points[n, t + 1, 0] = x
+            points[n, t + 1, 1] = y
+            effort[n] += e
+            moved[n] += 0 if blocked else 1
+            steps[n] = t + 1
+            if done:
+                reached[n] = rch
+                break
+
+
 @dataclass
 class TabularPolicy:
     """Greedy over a Q-table (ny, nx, 16) on a grid over ``bounds``."""
@@ -56,6 +85,21 @@ class TabularPolicy:
     def act(self, positions: FloatArray) -> NDArray[np.int64]:
         j, i = cell_index(self.bounds, self.q.shape[:2], positions)
         return np.argmax(self.q[j, i], axis=1).astype(np.int64)
+
+    def greedy_trace(self, world: World, starts: FloatArray) -> Trace:
+        """``rollout`` in compiled code: about a microsecond per step instead of a NumPy round trip."""
+        n = starts.shape[0]
+        ny, nx = self.q.shape[:2]
+        trace = Trace(
+            np.zeros((n, world.max_steps + 1, 2)),
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n),
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=bool),
+        )
+        flat_q = np.ascontiguousarray(self.q.reshape(ny * nx, -1))
+        _greedy_tabular(*world.arrays, flat_q, nx, ny, np.ascontiguousarray(starts), *trace)
+        return trace
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {"q": self.q}

@@ -49,15 +49,6 @@ class TabularConfig:
 
 
 @njit(cache=True, inline="always")
-def _cell(params, nxc, nyc, x, y):  # type: ignore[no-untyped-def]
-    i = int((x - params[k.P_XMIN]) / (params[k.P_XMAX] - params[k.P_XMIN]) * nxc)
-    j = int((y - params[k.P_YMIN]) / (params[k.P_YMAX] - params[k.P_YMIN]) * nyc)
-    i = min(max(i, 0), nxc - 1)
-    j = min(max(j, 0), nyc - 1)
-    return j * nxc + i
-
-
-@njit(cache=True, inline="always")
 def _choose(q, s, epsilon, rng):  # type: ignore[no-untyped-def]
     """Epsilon-greedy; ties go to the lowest heading index."""
     if k.rng_next(rng) < epsilon:
@@ -96,14 +87,14 @@ def _run_episodes(
     max_steps = int(params[k.P_MAX_STEPS])
     for e in range(first, first + count):
         x, y = k.sample_start(obst, ogeom, params, rng)
-        s = _cell(params, nxc, nyc, x, y)
+        s = k.grid_cell(params, nxc, nyc, x, y)
         a = _choose(q, s, epsilon, rng)
         total = 0.0
         n = 0
         hit = False
         for t in range(max_steps):
             x2, y2, r, _effort, _blocked, rch, done = k.env_step(vort, grid, ggeom, obst, ogeom, params, dirs, x, y, a, t, reward_kind)
-            s2 = _cell(params, nxc, nyc, x2, y2)
+            s2 = k.grid_cell(params, nxc, nyc, x2, y2)
             a2 = _choose(q, s2, epsilon, rng)
             if done:
                 td_target = r

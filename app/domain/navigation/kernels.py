@@ -211,6 +211,16 @@ def polyline_effort(vort, grid, ggeom, params, points):  # type: ignore[no-untyp
     return total
 
 
+@njit(cache=True, inline="always")
+def grid_cell(params, nxc, nyc, x, y):  # type: ignore[no-untyped-def]
+    """Flat index ``j * nxc + i`` of the (nyc, nxc) state grid over the workspace (tabular methods)."""
+    i = int((x - params[P_XMIN]) / (params[P_XMAX] - params[P_XMIN]) * nxc)
+    j = int((y - params[P_YMIN]) / (params[P_YMAX] - params[P_YMIN]) * nyc)
+    i = min(max(i, 0), nxc - 1)
+    j = min(max(j, 0), nyc - 1)
+    return j * nxc + i
+
+
 # --- a small deterministic RNG (xorshift64*) so compiled loops are reproducible by seed ---
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,9 +15,23 @@ from app.domain.navigation.world import World
 
 
 class Policy(Protocol):
-    """Maps positions (n, 2) m to heading indices (n,)."""
+    """Maps positions (n, 2) m to heading indices (n,).
+
+    A policy may also offer ``greedy_trace(world, starts) -> Trace``: the same rollout done in
+    compiled code (tabular policies do), which ``rollout`` then uses.
+    """
 
     def act(self, positions: FloatArray) -> NDArray[np.int64]: ...
+
+
+class Trace(NamedTuple):
+    """Raw rollout of n vessels: ``points`` (n, max_steps + 1, 2) m, valid up to ``steps`` + 1."""
+
+    points: FloatArray
+    steps: NDArray[np.int64]
+    effort: FloatArray
+    moved: NDArray[np.int64]
+    reached: NDArray[np.bool_]
 
 
 @dataclass
@@ -49,9 +63,8 @@ class PathResult:
         return out
 
 
-def rollout(world: World, policy: Policy, starts: FloatArray) -> list[PathResult]:
-    """Follow ``policy`` greedily from each start (n, 2) until the goal or ``max_steps``."""
-    starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
+def stepwise_trace(world: World, policy: Policy, starts: FloatArray) -> Trace:
+    """Roll out any policy by batched environment steps (one ``act`` call per step)."""
     n = starts.shape[0]
     env = VectorEnv(world, n, Reward.ENERGY)
     env.reset(starts)
@@ -75,7 +88,15 @@ def rollout(world: World, policy: Policy, starts: FloatArray) -> list[PathResult
         active &= ~res.done
         if not active.any():
             break
-    points = np.stack(trace, axis=1)  # (n, T+1, 2)
+    return Trace(np.stack(trace, axis=1), steps, effort, moved, reached)
+
+
+def rollout(world: World, policy: Policy, starts: FloatArray) -> list[PathResult]:
+    """Follow ``policy`` greedily from each start (n, 2) until the goal or ``max_steps``."""
+    starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
+    compiled = getattr(policy, "greedy_trace", None)
+    points, steps, effort, moved, reached = compiled(world, starts) if compiled is not None else stepwise_trace(world, policy, starts)
+    n = starts.shape[0]
     dt = world.vessel.dt
     return [
         PathResult(
