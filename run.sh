@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The run command: set up the environment, then train Q-learning on the paper's Exp 1 and route its starts.
+# The run command: set up the environment, then start the service on the embedded defaults:
+# API on http://127.0.0.1:8000 (OpenAPI at /docs), a training worker on a local Ray, SQLite in
+# ./data/flowroute.db, and the map viewer on http://127.0.0.1:8080. The first start creates the
+# paper's Exp 1 field and queues a Q-learning job on it.
 set -euo pipefail
 cd "$(dirname "$0")"
 ./scripts/setup-env.sh
 . .venv/bin/activate
-mkdir -p data
-flowroute train scenarios/paper-exp1.json --algorithm qlearning --episodes 20000 --out data/exp1-qlearning.npz
-flowroute route data/exp1-qlearning.npz --scenario scenarios/paper-exp1.json
+exec flowroute serve "$@"
