@@ -64,10 +64,25 @@ class Unavailable(Message):
     code: str
 
 
+class Problem(BaseModel):
+    """One reason a request was refused: where (``loc``), why (``msg``), which kind (``type``)."""
+
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class ValidationProblems(BaseModel):
+    """The 422 body of every refusal, pydantic's own or ours (``invalid_input``, ``too_large``)."""
+
+    detail: list[Problem]
+
+
 RETRY_AFTER_S = 2
 
 ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
     401: {"model": Message, "description": "API keys are configured and X-API-Key is missing (writes only)"},
+    422: {"model": ValidationProblems, "description": "a value is unusable or a size cap is exceeded: loc names the field"},
     403: {"model": Message, "description": "X-API-Key is not a configured key (writes only)"},
     404: {"model": Message, "description": "no such field, job or batch"},
     409: {"model": Message, "description": "the resource's state does not allow this yet"},

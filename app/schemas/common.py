@@ -25,6 +25,9 @@ class VesselIn(Strict):
     step_length: PositiveFloat | None = Field(default=None, description="Meters per step (default 3 % of the shorter side).")
 
 
+MAX_OFFSET = 2**31 - 1
+"""Largest listing offset: the databases' OFFSET is a 64-bit integer, and an overflow must be a 422, not a 500."""
+
 T = TypeVar("T")
 
 

@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter, Query, Response, status
 
 from app.api.deps import RoutesDep, SessionDep, SettingsDep
-from app.schemas.common import ListOf
+from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.fields import FieldCreate, FieldPublic, GridOut, PlanRequest
 from app.schemas.paths import PathsOut
 from app.services import fields as svc
@@ -33,7 +33,7 @@ def create_field(body: FieldCreate, session: SessionDep, response: Response) -> 
 
 
 @router.get("", response_model=ListOf[FieldPublic])
-def list_fields(session: SessionDep, limit: int = Query(50, ge=1, le=500), offset: int = Query(0, ge=0)) -> Any:
+def list_fields(session: SessionDep, limit: int = Query(50, ge=1, le=500), offset: int = Query(0, ge=0, le=MAX_OFFSET)) -> Any:
     items, count = svc.list_fields(session, limit, offset)
     return {"items": [svc.field_public(f) for f in items], "count": count}
 

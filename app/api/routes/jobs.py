@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter, Query, Response, status
 
 from app.api.deps import RoutesDep, SessionDep, SettingsDep
-from app.schemas.common import ListOf
+from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.jobs import CurveOut, JobCreate, JobPublic
 from app.schemas.paths import EvaluationOut, EvaluationRequest, PathsOut, PathsRequest
 from app.services import jobs as svc
@@ -33,7 +33,7 @@ def list_jobs(
     field_id: str | None = None,
     batch_id: str | None = None,
     limit: int = Query(50, ge=1, le=500),
-    offset: int = Query(0, ge=0),
+    offset: int = Query(0, ge=0, le=MAX_OFFSET),
 ) -> Any:
     items, count = svc.list_jobs(session, status, field_id, batch_id, limit, offset)
     return {"items": [svc.job_public(j) for j in items], "count": count}
