@@ -201,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     env = {
         "DATABASE_URL": os.environ.get("DATABASE_URL", f"sqlite:///{tmp / 'soak.db'}"),
         "FLOWROUTE_EMBEDDED_WORKER": "false",
+        "FLOWROUTE_VIEWER": "false",
         "FLOWROUTE_DEMO_FIELD": "false",
         "FLOWROUTE_POLL_SECONDS": "0.1",
     }

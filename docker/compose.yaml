@@ -91,6 +91,7 @@ services:
     environment:
       <<: *flowroute-env
       FLOWROUTE_EMBEDDED_WORKER: "false"
+      FLOWROUTE_VIEWER: "false"  # the viewer is its own service
       FLOWROUTE_API_KEYS: ${FLOWROUTE_API_KEYS:-}
     ports:
       - "127.0.0.1:${API_PORT:-8000}:8000"

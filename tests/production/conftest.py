@@ -183,7 +183,14 @@ class Cluster:
 
     def __init__(self, url: str, ray: RayHead, tmp: Path, **env: str) -> None:
         self.tmp = tmp
-        self.env = {**FAST, "DATABASE_URL": url, "RAY_ADDRESS": ray.address, "FLOWROUTE_EMBEDDED_WORKER": "false", **env}
+        self.env = {
+            **FAST,
+            "DATABASE_URL": url,
+            "RAY_ADDRESS": ray.address,
+            "FLOWROUTE_EMBEDDED_WORKER": "false",
+            "FLOWROUTE_VIEWER": "false",
+            **env,
+        }
         self.ray = ray
         self.port = free_port()
         self.server: Api | None = None
