@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -50,7 +51,7 @@ def test_no_5xx_and_every_answer_matches_the_schema(server: str) -> None:
         @settings(
             max_examples=EXAMPLES_PER_OPERATION, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True, database=None
         )
-        def fuzz(case: schemathesis.Case) -> None:
+        def fuzz(case: Any) -> None:
             calls[case.operation.label] = calls.get(case.operation.label, 0) + 1
             case.call_and_validate(checks=CHECKS, timeout=30)
 
