@@ -7,8 +7,9 @@ Every variable is ``FLOWROUTE_<NAME>`` except the two conventional ones, ``DATAB
 from __future__ import annotations
 
 from functools import lru_cache
+from pathlib import Path
 
-from pydantic import AliasChoices, Field, field_validator
+from pydantic import AliasChoices, Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -45,6 +46,12 @@ class Settings(BaseSettings):
     max_obstacle_vertices: int = Field(default=2048, ge=3, description="Cap on the vertices of all obstacles of one request.")
     max_body_bytes: int = Field(default=2 * 1024 * 1024, ge=1024, description="Cap on a request body (JSON).")
     max_upload_bytes: int = Field(default=64 * 1024 * 1024, ge=1024, description="Cap on a multipart upload (a NetCDF file).")
+    cache_dir: Path = Field(default=Path("./data/cache"), description="Where CMEMS snapshots are cached as NetCDF (under cmems/).")
+    cmems_username: str | None = Field(default=None, description="CMEMS username; unset = the toolbox's COPERNICUSMARINE_SERVICE_USERNAME.")
+    cmems_password: SecretStr | None = Field(default=None, description="CMEMS password; unset = COPERNICUSMARINE_SERVICE_PASSWORD.")
+    cmems_credentials_file: Path | None = Field(default=None, description="The toolbox's credentials file (`copernicusmarine login`).")
+    cmems_deadline_seconds: float = Field(default=120.0, gt=0, description="A CMEMS fetch that takes longer is abandoned (504).")
+    max_field_cells: int = Field(default=250_000, ge=4, description="Cap on the native grid nodes of a gridded field (CMEMS or upload).")
     api_keys: str = Field(default="", description="Comma-separated API keys; when set, every POST/DELETE needs one as X-API-Key.")
     viewer: bool = Field(default=True, description="`flowroute serve` also starts the map viewer.")
     viewer_port: int = Field(default=8080, ge=1, le=65535, description="Port of the viewer started by `flowroute serve`.")

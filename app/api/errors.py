@@ -1,5 +1,6 @@
 """Errors to HTTP, once: InvalidInput -> 422 naming the field, NotFound -> 404, Conflict -> 409,
-a lost database connection -> 503 with ``code: database_unavailable`` (the client may retry).
+a lost database connection -> 503 with ``code: database_unavailable`` (the client may retry),
+a CMEMS ``ServiceUnavailable`` -> 503 (504 for ``cmems_timeout``) with ``{"detail": {"code", "message"}}``.
 
 The 422 body has FastAPI's own validation shape, so clients read one format:
 ``{"detail": [{"loc": ["body", "obstacles", 0], "msg": "...", "type": "invalid_input"}]}``.
@@ -15,6 +16,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy import exc as sa_exc
 
+from app.domain.cmems_errors import TIMEOUT, ServiceUnavailable
 from app.domain.errors import InvalidInput
 from app.services.errors import Conflict, NotFound
 
@@ -101,10 +103,33 @@ def database_unavailable_response(_request: Request, exc: Exception) -> JSONResp
     )
 
 
+class ServiceProblem(BaseModel):
+    code: str
+    message: str
+
+
+class ServiceDown(BaseModel):
+    """An upstream data service (CMEMS) cannot serve the request now: ``code`` says why, ``message`` what to set or do."""
+
+    detail: ServiceProblem
+
+
+def service_unavailable_response(_request: Request, exc: Exception) -> JSONResponse:
+    """CMEMS credentials missing/invalid, unreachable, updating: 503; a fetch past its deadline: 504."""
+    assert isinstance(exc, ServiceUnavailable)
+    headers = {} if exc.retry_after is None else {"Retry-After": str(round(exc.retry_after))}
+    return JSONResponse(
+        status_code=504 if exc.code == TIMEOUT else 503,
+        content={"detail": {"code": exc.code, "message": exc.message}},
+        headers=headers,
+    )
+
+
 def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, validation_response)
     app.add_exception_handler(InvalidInput, invalid_input_response)
     app.add_exception_handler(NotFound, not_found_response)
     app.add_exception_handler(Conflict, conflict_response)
+    app.add_exception_handler(ServiceUnavailable, service_unavailable_response)
     for lost in (sa_exc.OperationalError, sa_exc.InterfaceError, sa_exc.TimeoutError):
         app.add_exception_handler(lost, database_unavailable_response)

@@ -10,6 +10,8 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Point = tuple[FiniteFloat, FiniteFloat]
 """An [x, y] pair in meters (local frame, x east, y north)."""
+LonLat = tuple[FiniteFloat, FiniteFloat]
+"""A [lon, lat] pair in degrees (WGS 84, longitude first as in GeoJSON); geographic fields only."""
 Obstacles = list[list[Point]] | dict[str, Any]
 """Polygons as lists of [x, y] vertices (m), or a GeoJSON Polygon / MultiPolygon / Feature / FeatureCollection."""
 

@@ -6,7 +6,7 @@ from datetime import datetime
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.schemas.common import FiniteFloat, Obstacles, Point, PositiveFloat, Strict, VesselIn
+from app.schemas.common import FiniteFloat, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
 
 
 class BoundsIn(Strict):
@@ -29,10 +29,19 @@ class FieldCreate(BaseModel):
 
     model_config = ConfigDict(extra="allow")
 
-    source: str = Field(default="lamb", description="lamb (analytic vortices); more sources register in app.services.sources")
+    source: str = Field(
+        default="lamb",
+        description="lamb (analytic vortices: bounds, vortices) or cmems (a Copernicus Marine snapshot: bbox, time, depth, "
+        "dataset_id, dataset_version); netcdf fields are a multipart upload to the same path",
+    )
     name: str | None = Field(default=None, max_length=200)
     bounds: BoundsIn | None = None
     vortices: list[VortexIn] | None = None
+    bbox: list[FiniteFloat] | None = Field(default=None, min_length=4, max_length=4, description="cmems: [lon_min, lat_min, lon_max, lat_max]")
+    time: str | None = Field(default=None, description="cmems: ISO-8601 time (UTC when no zone); the nearest step is used")
+    depth: FiniteFloat | None = Field(default=None, ge=0, description="cmems: depth in m (default: the surface level)")
+    dataset_id: str | None = Field(default=None, description="cmems: default cmems_mod_glo_phy_anfc_0.083deg_PT1H-m")
+    dataset_version: str | None = Field(default=None, description="cmems: pin a dataset version (default: the latest)")
     starts: list[Point] | None = Field(default=None, description="Default evaluation starts (scenario format).")
 
 
@@ -72,9 +81,11 @@ class GridOut(BaseModel):
 
 
 class PlanRequest(Strict):
-    goal: Point
+    goal: Point | None = Field(default=None, description="[x, y] m; or goal_lonlat on a geographic field.")
+    goal_lonlat: LonLat | None = Field(default=None, description="[lon, lat] degrees, instead of goal (geographic fields).")
     obstacles: Obstacles = Field(default_factory=list)
     vessel: VesselIn | None = None
-    starts: list[Point] = Field(min_length=1)
+    starts: list[Point] | None = Field(default=None, min_length=1, description="[[x, y], ...] m; or starts_lonlat.")
+    starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
     goal_radius: PositiveFloat | None = None
     max_steps: int = Field(default=200, ge=1, le=100_000)

@@ -9,7 +9,7 @@ from pydantic import BaseModel, Field
 
 from app.domain.algorithms.training import Algorithm
 from app.domain.navigation.rewards import Reward
-from app.schemas.common import Obstacles, Point, PositiveFloat, Strict, VesselIn
+from app.schemas.common import LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
 from app.schemas.fields import FieldCreate
 
 
@@ -18,7 +18,8 @@ class Problem(Strict):
 
     field_id: str | None = None
     field: FieldCreate | None = None
-    goal: Point
+    goal: Point | None = Field(default=None, description="[x, y] m; or goal_lonlat on a geographic field.")
+    goal_lonlat: LonLat | None = Field(default=None, description="[lon, lat] degrees, instead of goal (geographic fields).")
     obstacles: Obstacles = Field(default_factory=list)
     vessel: VesselIn | None = None
     hyperparameters: dict[str, Any] = Field(default_factory=dict)

@@ -6,11 +6,12 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from app.schemas.common import FiniteFloat, Point, Strict
+from app.schemas.common import FiniteFloat, LonLat, Point, Strict
 
 
 class PathsRequest(Strict):
-    starts: list[Point] = Field(min_length=1)
+    starts: list[Point] | None = Field(default=None, min_length=1, description="[[x, y], ...] m; or starts_lonlat.")
+    starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
 
 
 class EvaluationRequest(Strict):
@@ -20,7 +21,8 @@ class EvaluationRequest(Strict):
 
 
 class PathsOut(BaseModel):
-    """Per start: start, reached, steps, effort, time s, distance m, effort_ratio, points [[x, y]] m, lonlat when geographic."""
+    """Per start: start, reached, steps, effort, time s, distance m, effort_ratio, points [[x, y]] m, and on
+    geographic fields lonlat [[lon, lat]] and start_lonlat."""
 
     paths: list[dict[str, Any]]
 

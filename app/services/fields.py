@@ -15,7 +15,7 @@ from app.domain.fields.base import FlowField, max_flow_speed
 from app.domain.fields.gridded import GriddedField
 from app.services.cache import BuildOnceLRU
 from app.services.errors import NotFound
-from app.services.sources import default_grid_shape, geo_frame, get_source, load_flow
+from app.services.sources import PreparedField, default_grid_shape, geo_frame, load_flow, spec_source
 from app.storage.blobs import get_blob, put_blob
 from app.storage.models import FieldRecord
 
@@ -30,19 +30,33 @@ def prefixed(exc: InvalidInput, prefix: str) -> InvalidInput:
     return InvalidInput(f"{prefix}.{exc.field}" if prefix else exc.field, exc.reason)
 
 
+def find_field(session: Session, spec_hash: str) -> FieldRecord | None:
+    """The stored field with this spec hash, if any."""
+    return session.scalar(select(FieldRecord).where(FieldRecord.spec_hash == spec_hash))
+
+
 def create_field(session: Session, request: dict[str, Any], where: str = "") -> tuple[FieldRecord, bool]:
-    """Store a field, or find the one with an identical spec. Returns (record, created)."""
+    """Store a field described by its JSON request, or find the one with an identical spec. Returns (record, created)."""
     try:
-        prepared = get_source(str(request.get("source", "lamb"))).prepare(request)
+        prepared = spec_source(str(request.get("source", "lamb"))).prepare(request)
     except InvalidInput as exc:
         raise prefixed(exc, where) from None
-    existing = session.scalar(select(FieldRecord).where(FieldRecord.spec_hash == prepared.spec_hash))
+    return store_field(session, prepared, request)
+
+
+def store_field(
+    session: Session, prepared: PreparedField, request: dict[str, Any], data_blob_id: str | None = None
+) -> tuple[FieldRecord, bool]:
+    """Insert ``prepared`` unless its spec is stored already; ``data_blob_id`` reuses a stored blob for its data."""
+    existing = find_field(session, prepared.spec_hash)
     if existing is not None:
         return existing, False
     flow = prepared.flow
     geo = geo_frame(flow)
     shape = (flow.y.size, flow.x.size) if isinstance(flow, GriddedField) else default_grid_shape(flow.bounds)
     starts = request.get("starts")
+    if data_blob_id is None and prepared.data is not None:
+        data_blob_id = put_blob(session, "field", prepared.data)
     record = FieldRecord(
         id=uuid.uuid4().hex,
         spec_hash=prepared.spec_hash,
@@ -53,14 +67,14 @@ def create_field(session: Session, request: dict[str, Any], where: str = "") -> 
         grid_shape=list(shape),
         v_fm=max_flow_speed(flow),
         geo=None if geo is None else {"lon0": geo.lon0, "lat0": geo.lat0},
-        data_blob_id=None if prepared.data is None else put_blob(session, "field", prepared.data),
+        data_blob_id=data_blob_id,
     )
     try:
         with session.begin_nested():
             session.add(record)
     except IntegrityError:
         # Another request stored the same spec between our lookup and insert.
-        same = session.scalar(select(FieldRecord).where(FieldRecord.spec_hash == prepared.spec_hash))
+        same = find_field(session, prepared.spec_hash)
         assert same is not None
         return same, False
     return record, True

@@ -21,6 +21,7 @@ from app.domain.errors import InvalidInput
 from app.domain.experiments import Scenario, attach_effort_ratios, perturb_vortex
 from app.domain.fields.lamb import LambField
 from app.domain.fields.projection import GeoFrame
+from app.domain.geo import xy_to_lonlat
 from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.world import World
 from app.schemas.fields import PlanRequest
@@ -28,7 +29,7 @@ from app.services.cache import BuildOnceLRU
 from app.services.errors import Conflict
 from app.services.fields import flow_of, get_field
 from app.services.jobs import get_job
-from app.services.problems import check_starts, resolve_problem, world_for
+from app.services.problems import check_starts, metric_points, resolve_problem, world_for
 from app.services.sources import geo_frame
 from app.services.worlds import WorldSpec
 from app.storage.blobs import get_blob
@@ -71,8 +72,10 @@ def world_spec_of(job: JobRecord) -> WorldSpec:
 
 
 def with_lonlat(path: dict[str, Any], geo: GeoFrame | None) -> dict[str, Any]:
+    """Add ``lonlat`` (every point) and ``start_lonlat`` on a geographic field."""
     if geo is not None and path["points"]:
-        path["lonlat"] = np.round(geo.to_lonlat(np.asarray(path["points"], dtype=np.float64)), 6).tolist()
+        path["lonlat"] = np.round(xy_to_lonlat(geo, np.asarray(path["points"], dtype=np.float64)), 6).tolist()
+        path["start_lonlat"] = np.round(xy_to_lonlat(geo, np.asarray([path["start"]], dtype=np.float64))[0], 6).tolist()
     return path
 
 
@@ -134,19 +137,21 @@ class RouteService:
                 self._rolled.put((key, start), with_lonlat(path.to_dict(), geo))
         return [self._lookup(self._rolled, (key, s)) for s in starts]
 
-    def job_paths(self, session: Session, job_id: str, starts: list[Start]) -> list[dict[str, Any]]:
-        """Greedy routes of the job's policy from each start, with effort_ratio vs the planner."""
+    def job_paths(self, session: Session, job_id: str, starts: Any, starts_lonlat: Any = None) -> list[dict[str, Any]]:
+        """Greedy routes of the job's policy from each start (m, or lon/lat), with effort_ratio vs the planner."""
         ctx = self.job_context(session, job_id)
-        check_starts(ctx.world, starts, self.max_starts)
+        starts, where = metric_points(ctx.geo, starts, starts_lonlat, "starts", many=True)
+        check_starts(ctx.world, starts, self.max_starts, where)
         points = [(float(x), float(y)) for x, y in starts]
         return self._policy_routes(("job", ctx.job_id), ("field", ctx.field_id, ctx.spec), ctx.world, ctx.policy, ctx.geo, points)
 
     def field_plan(self, session: Session, field_id: str, body: PlanRequest) -> list[dict[str, Any]]:
         """The planner's minimum-effort routes (effort_ratio 1) on a stored field."""
         problem = resolve_problem(session, get_field(session, field_id), body)
-        check_starts(problem.world, body.starts, self.max_starts)
-        points = [(float(x), float(y)) for x, y in body.starts]
         geo = geo_frame(problem.flow)
+        starts, where = metric_points(geo, body.starts, body.starts_lonlat, "starts", many=True)
+        check_starts(problem.world, starts, self.max_starts, where)
+        points = [(float(x), float(y)) for x, y in starts]
         routes = self._planned_routes(("field", field_id, problem.spec), problem.world, points)
         return [with_lonlat(p.to_dict(), geo) for p in routes]
 

@@ -1,23 +1,32 @@
 """Field sources: how a field spec becomes a flow field. One entry per ``source`` name.
 
 A source validates a request into a canonical spec (what identifies the field: identical
-specs are the same field) plus, for gridded sources, a data blob (NetCDF or ``.npz`` bytes),
-and later loads the flow field back from the stored spec and blob. To add one (CMEMS, NetCDF
-upload), implement ``FieldSource`` and call ``register_source``. No database here: Ray tasks
-import this module.
+specs are the same field) plus, for gridded sources, a data blob (NetCDF bytes), and later
+loads the flow field back from the stored spec and blob. Every source implements ``load``
+(what Ray tasks need); sources described by JSON alone (``lamb``) also implement ``prepare``.
+The gridded ones (``netcdf`` uploads, ``cmems`` snapshots) need their bytes first, which the
+service layer obtains (``app.services.gridded``), so their ``spec`` is computable before the
+import or download and a repeated request finds its field without either. No database here:
+Ray tasks import this module.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
+import sys
 from dataclasses import dataclass
-from typing import Any, Protocol, cast
+from datetime import timedelta
+from typing import Any, Protocol, cast, runtime_checkable
 
+from app.domain.cmems import CmemsRequest, time_tolerance
 from app.domain.errors import InvalidInput
 from app.domain.fields.base import Bounds, FlowField
 from app.domain.fields.lamb import LambField, Vortex
+from app.domain.fields.netcdf import ImportedField, open_current_file, parse_time
 from app.domain.fields.projection import GeoFrame
+from app.domain.geo import parse_bbox
 
 DEFAULT_GRID_LONG_SIDE = 60
 
@@ -37,13 +46,18 @@ class PreparedField:
 
 
 class FieldSource(Protocol):
-    """Turns a request (``FieldCreate`` as a dict) into a ``PreparedField`` and a stored one back into a field."""
+    """Loads a stored field (spec and blob) back into a flow field."""
 
     name: str
 
-    def prepare(self, request: dict[str, Any]) -> PreparedField: ...
-
     def load(self, spec: dict[str, Any], data: bytes | None) -> FlowField: ...
+
+
+@runtime_checkable
+class SpecSource(FieldSource, Protocol):
+    """A source whose JSON request alone defines the field (inline fields of jobs use these)."""
+
+    def prepare(self, request: dict[str, Any]) -> PreparedField: ...
 
 
 def spec_hash(spec: dict[str, Any]) -> str:
@@ -73,6 +87,92 @@ class LambSource:
         return cast(FlowField, LambField(bounds, tuple(Vortex(**v) for v in spec["vortices"])))
 
 
+NO_CELL_CAP = sys.maxsize
+"""Loading a stored gridded field: its size was checked against the cap when it was created."""
+
+
+def _depth(value: Any) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+        raise InvalidInput("depth", "must be a finite depth in metres (positive down)")
+    return float(value)
+
+
+def _import(data: bytes, spec: dict[str, Any], max_cells: int, tolerance: timedelta | None = None) -> ImportedField:
+    return open_current_file(data, spec["bbox"], spec["time"], spec["depth"], max_cells, tolerance)
+
+
+class NetcdfSource:
+    """A user's NetCDF file (``file`` bytes) cut to ``bbox`` at ``time``/``depth``; the bytes are the blob.
+
+    The spec names the file by its sha256, so the same file, box, time and depth are one field.
+    """
+
+    name = "netcdf"
+
+    def spec(self, request: dict[str, Any], data: bytes) -> dict[str, Any]:
+        """The canonical spec, without importing the file."""
+        if "bbox" not in request:
+            raise InvalidInput("bbox", "required: [lon_min, lat_min, lon_max, lat_max] (or LON_MIN,LAT_MIN,LON_MAX,LAT_MAX)")
+        time = request.get("time")
+        return {
+            "source": self.name,
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "bbox": parse_bbox(request["bbox"]).to_list(),
+            "time": None if time is None else parse_time(time).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "depth": _depth(request.get("depth")),
+        }
+
+    def build(self, spec: dict[str, Any], data: bytes, max_cells: int) -> PreparedField:
+        """Import the file (the slow part), refusing grids over ``max_cells`` native nodes."""
+        return PreparedField(self.name, spec, cast(FlowField, _import(data, spec, max_cells).field), data)
+
+    def load(self, spec: dict[str, Any], data: bytes | None) -> FlowField:
+        if data is None:
+            raise InvalidInput("file", "the field's NetCDF data is missing")
+        return cast(FlowField, _import(data, spec, NO_CELL_CAP).field)
+
+
+class CmemsSource:
+    """A Copernicus Marine snapshot (``app.domain.cmems``): the cached NetCDF is the blob, cut to ``bbox`` on load.
+
+    The spec carries the snapshot's cache key (dataset, version, snapped box, time step, depth,
+    variables) and the requested box; ``time`` is the dataset step the request maps to.
+    """
+
+    name = "cmems"
+    KEYS = frozenset({"source", "name", "starts", "dataset_id", "dataset_version", "bbox", "time", "depth"})
+
+    def request(self, request: dict[str, Any]) -> CmemsRequest:
+        """The domain request; raises ``InvalidInput`` naming the key."""
+        unknown = sorted(set(request) - self.KEYS)
+        if unknown:
+            raise InvalidInput(unknown[0], f"unknown key for source 'cmems'; known: {', '.join(sorted(self.KEYS))}")
+        for key in ("bbox", "time"):
+            if key not in request:
+                raise InvalidInput(key, "required for source 'cmems'")
+        extra = {k: request[k] for k in ("dataset_id", "dataset_version") if request.get(k) is not None}
+        return CmemsRequest(bbox=request["bbox"], time=request["time"], depth=_depth(request.get("depth")), **extra)
+
+    def spec(self, request: CmemsRequest) -> dict[str, Any]:
+        key = request.key_fields()
+        return {
+            "source": self.name,
+            "snapshot": request.cache_key,
+            "dataset_id": key["dataset_id"],
+            "dataset_version": key["dataset_version"],
+            "bbox": request.bbox.to_list(),
+            "time": key["time"],
+            "depth": request.depth,
+        }
+
+    def load(self, spec: dict[str, Any], data: bytes | None) -> FlowField:
+        if data is None:
+            raise InvalidInput("snapshot", "the field's CMEMS snapshot data is missing")
+        return cast(FlowField, _import(data, spec, NO_CELL_CAP, time_tolerance(spec["dataset_id"])).field)
+
+
 SOURCES: dict[str, FieldSource] = {}
 
 
@@ -81,12 +181,23 @@ def register_source(source: FieldSource) -> None:
 
 
 register_source(LambSource())
+register_source(NetcdfSource())
+register_source(CmemsSource())
 
 
 def get_source(name: str) -> FieldSource:
     if name not in SOURCES:
         raise InvalidInput("source", f"unknown field source {name!r}; known: {', '.join(SOURCES)}")
     return SOURCES[name]
+
+
+def spec_source(name: str) -> SpecSource:
+    """A source that builds a field from its JSON request alone; gridded ones are created first, then used by id."""
+    source = get_source(name)
+    if not isinstance(source, SpecSource):
+        how = "a JSON body with bbox and time" if name == "cmems" else "a multipart upload with file and bbox"
+        raise InvalidInput("source", f"{name!r} fields are created by POST /v1/fields with {how}; then pass their field_id")
+    return source
 
 
 def load_flow(spec: dict[str, Any], data: bytes | None) -> FlowField:

@@ -1,4 +1,4 @@
-"""The tables: fields, jobs (the durable queue), batches, blobs (policies, curves, grids), workers."""
+"""The tables: fields, jobs (the durable queue), batches, blobs (policies, curves, grids), CMEMS snapshots, workers."""
 
 from __future__ import annotations
 
@@ -78,6 +78,26 @@ class FieldRecord(Base):
     v_fm: Mapped[float] = mapped_column(Float)
     geo: Mapped[dict[str, Any] | None]
     data_blob_id: Mapped[str | None] = mapped_column(ForeignKey("blobs.id"))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class SnapshotRecord(Base):
+    """A downloaded CMEMS snapshot, by the domain's cache key: a request with this key is never fetched again.
+
+    The NetCDF bytes are a blob, so every API process and Ray node sees the snapshot without
+    sharing the cache directory; the key's parts are kept as columns for operators.
+    """
+
+    __tablename__ = "cmems_snapshots"
+
+    cache_key: Mapped[str] = mapped_column(String(32), primary_key=True)
+    dataset_id: Mapped[str] = mapped_column(String(200))
+    dataset_version: Mapped[str] = mapped_column(String(64))
+    bbox: Mapped[list[Any]]
+    time: Mapped[str] = mapped_column(String(32))
+    depth: Mapped[str] = mapped_column(String(32))
+    variables: Mapped[list[Any]]
+    blob_id: Mapped[str] = mapped_column(ForeignKey("blobs.id"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 

@@ -1,32 +1,147 @@
-"""/v1/fields: create (idempotent), list, read, sample the grid, plan routes."""
+"""/v1/fields: create (idempotent; analytic, CMEMS snapshot or NetCDF upload), list, read, sample the grid, plan routes."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
+from fastapi.concurrency import run_in_threadpool
+from fastapi.exceptions import RequestValidationError
+from pydantic import ValidationError
+from sqlalchemy.orm import Session
+from starlette.datastructures import UploadFile
+from starlette.formparsers import MultiPartException, MultiPartParser
 
 from app.api.deps import RoutesDep, SessionDep, SettingsDep
+from app.api.errors import ServiceDown
+from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, route_document
+from app.domain.errors import InvalidInput
 from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.fields import FieldCreate, FieldPublic, GridOut, PlanRequest
 from app.schemas.paths import PathsOut
 from app.services import fields as svc
+from app.services import gridded
 from app.services.fields import MAX_GRID_SAMPLES
 from app.services.limits import check_obstacles
+from app.storage.models import FieldRecord
 
 router = APIRouter(prefix="/v1/fields", tags=["fields"])
+
+
+UPLOAD_PARTS = frozenset({"source", "name", "file", "bbox", "time", "depth"})
+
+CREATE_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "application/json": {"schema": {"$ref": "#/components/schemas/FieldCreate"}},
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["file", "bbox"],
+                    "properties": {
+                        "source": {"type": "string", "enum": ["netcdf"], "default": "netcdf"},
+                        "file": {"type": "string", "format": "binary", "description": "a NetCDF file (netCDF-3 or netCDF-4)"},
+                        "bbox": {"type": "string", "description": "LON_MIN,LAT_MIN,LON_MAX,LAT_MAX (or a JSON list)"},
+                        "time": {"type": "string", "description": "ISO-8601; optional when the file has one step"},
+                        "depth": {"type": "number", "description": "m; default the surface level"},
+                        "name": {"type": "string", "maxLength": 200},
+                    },
+                }
+            },
+        },
+    }
+}
+"""Two bodies on one path: JSON (lamb, cmems) or a multipart NetCDF upload, which FastAPI cannot declare itself."""
+
+
+class _InMemoryParser(MultiPartParser):
+    """Keeps the file part in memory: the middleware caps the body, and an upload is never written outside the cache dir."""
+
+
+def _body_errors(exc: ValidationError) -> RequestValidationError:
+    return RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in exc.errors()])
+
+
+async def _json_request(request: Request) -> dict[str, Any]:
+    try:
+        payload = await request.json()
+    except ValueError:
+        raise RequestValidationError([{"loc": ("body",), "msg": "the body is not valid JSON", "type": "json_invalid"}]) from None
+    try:
+        return FieldCreate.model_validate(payload).model_dump(exclude_none=True)
+    except ValidationError as exc:
+        raise _body_errors(exc) from None
+
+
+async def _upload_request(request: Request, max_bytes: int) -> tuple[dict[str, Any], bytes]:
+    """The form's fields and the file's bytes (``bbox`` as a list; ``depth`` as a number)."""
+    parser = _InMemoryParser(request.headers, request.stream(), max_files=1, max_fields=len(UPLOAD_PARTS))
+    parser.spool_max_size = max_bytes + 1
+    try:
+        form = await parser.parse()
+    except MultiPartException as exc:
+        raise InvalidInput("file", f"malformed multipart body ({exc.message})") from None
+    fields: dict[str, Any] = {}
+    data = b""
+    for key, value in form.multi_items():
+        if key not in UPLOAD_PARTS:
+            raise InvalidInput(key, f"unknown form field; known: {', '.join(sorted(UPLOAD_PARTS))}")
+        if key == "file":
+            if not isinstance(value, UploadFile):
+                raise InvalidInput("file", "must be a file part (filename set)")
+            data = await value.read()
+        elif isinstance(value, str) and value.strip():
+            fields[key] = value.strip()
+    if fields.setdefault("source", "netcdf") != "netcdf":
+        raise InvalidInput("source", "a multipart upload creates a 'netcdf' field; other sources take a JSON body")
+    if "bbox" in fields and fields["bbox"].startswith("["):
+        fields["bbox"] = fields["bbox"].strip("[]")
+    if "depth" in fields:
+        try:
+            fields["depth"] = float(fields["depth"])
+        except ValueError:
+            raise InvalidInput("depth", "must be a number (m)") from None
+    return fields, data
+
+
+def _commit(session: Session, work: Callable[[], tuple[FieldRecord, bool]]) -> tuple[FieldRecord, bool]:
+    record, created = work()
+    session.commit()
+    return record, created
 
 
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=FieldPublic,
-    responses={200: {"description": "an identical field already exists"}},
+    responses={
+        200: {"description": "an identical field already exists"},
+        503: {"model": ServiceDown, "description": "CMEMS credentials missing or rejected, or CMEMS unreachable: the message says what to set"},
+        504: {"model": ServiceDown, "description": "the CMEMS fetch passed FLOWROUTE_CMEMS_DEADLINE_SECONDS"},
+    },
+    openapi_extra=CREATE_BODY,
 )
-def create_field(body: FieldCreate, session: SessionDep, response: Response) -> Any:
-    """Store a field (201), or return the stored one with the identical spec (200)."""
-    record, created = svc.create_field(session, body.model_dump(exclude_none=True))
-    session.commit()
+async def create_field(request: Request, session: SessionDep, settings: SettingsDep, response: Response) -> Any:
+    """Store a field (201), or return the stored one with the identical spec (200).
+
+    JSON: ``lamb`` (bounds, vortices) or ``cmems`` (bbox, time, depth, dataset_id: fetched once,
+    then served from the snapshot index). Multipart: a NetCDF upload (file, bbox, time, depth).
+    Imports and downloads run in the threadpool, never on the event loop.
+    """
+    work: Callable[[], tuple[FieldRecord, bool]]
+    if request.headers.get("content-type", "").startswith("multipart/form-data"):
+        fields, data = await _upload_request(request, settings.max_upload_bytes)
+        work = partial(gridded.create_upload_field, session, settings, fields, data)
+    else:
+        body = await _json_request(request)
+        if body.get("source") == gridded.CMEMS.name:
+            work = partial(gridded.create_cmems_field, session, settings, body)
+        else:
+            work = partial(svc.create_field, session, body)
+    record, created = await run_in_threadpool(_commit, session, work)
     if not created:
         response.status_code = status.HTTP_200_OK
     return svc.field_public(record)
@@ -54,8 +169,11 @@ def get_grid(
     return svc.sample_grid(session, svc.get_field(session, field_id), nx, ny)
 
 
-@router.post("/{field_id}/plan", response_model=PathsOut)
-def plan(field_id: str, body: PlanRequest, session: SessionDep, routes: RoutesDep, settings: SettingsDep) -> Any:
-    """The full-knowledge planner's minimum-effort routes (effort_ratio 1), no training needed."""
+@router.post("/{field_id}/plan", response_model=PathsOut, responses=ROUTE_DOCUMENTS)
+def plan(
+    field_id: str, body: PlanRequest, session: SessionDep, routes: RoutesDep, settings: SettingsDep, request: Request, format_: FormatQuery = None
+) -> Any:
+    """The full-knowledge planner's minimum-effort routes (effort_ratio 1), no training needed; JSON, GeoJSON or GPX."""
+    fmt = negotiate(request, format_)
     check_obstacles(settings, body.obstacles)
-    return {"paths": routes.field_plan(session, field_id, body)}
+    return route_document(routes.field_plan(session, field_id, body), fmt, "planner")

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 
 from app.api.deps import RoutesDep, SessionDep, SettingsDep
+from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, route_document
 from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.jobs import CurveOut, JobCreate, JobPublic
 from app.schemas.paths import EvaluationOut, EvaluationRequest, PathsOut, PathsRequest
@@ -70,10 +71,12 @@ def get_policy(job_id: str, session: SessionDep) -> Response:
     return Response(get_blob(session, job.policy_blob_id), media_type=OCTET_STREAM, headers=headers)
 
 
-@router.post("/{job_id}/paths", response_model=PathsOut)
-def job_paths(job_id: str, body: PathsRequest, session: SessionDep, routes: RoutesDep) -> Any:
-    """The trained policy's routes from each start, with effort_ratio against the planner."""
-    return {"paths": routes.job_paths(session, job_id, body.starts)}
+@router.post("/{job_id}/paths", response_model=PathsOut, responses=ROUTE_DOCUMENTS)
+def job_paths(job_id: str, body: PathsRequest, session: SessionDep, routes: RoutesDep, request: Request, format_: FormatQuery = None) -> Any:
+    """The trained policy's routes from each start, with effort_ratio against the planner; JSON, GeoJSON or GPX."""
+    fmt = negotiate(request, format_)
+    paths = routes.job_paths(session, job_id, body.starts, body.starts_lonlat)
+    return route_document(paths, fmt, svc.get_job(session, job_id).algorithm)
 
 
 @router.post("/{job_id}/evaluations", response_model=EvaluationOut)

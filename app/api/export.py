@@ -1,0 +1,84 @@
+"""Route documents on the API: ``?format=json|geojson|gpx`` or the ``Accept`` header picks the
+format; GeoJSON and GPX are rendered by the domain's ``render_routes`` (the CLI's exporter).
+
+``?format=`` wins over ``Accept``; without either (or with ``*/*``) the answer is the usual
+JSON ``{"paths": [...]}``. GPX on a metric field is a 422 naming ``format``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from fastapi import Query, Request, Response
+from fastapi.exceptions import RequestValidationError
+
+from app.domain.errors import InvalidInput
+from app.domain.export import MEDIA_TYPES, RouteFormat, render_routes
+from app.domain.navigation.paths import PathResult
+
+FormatQuery = Annotated[
+    Literal["json", "geojson", "gpx"] | None,
+    Query(alias="format", description="json (default), geojson (application/geo+json) or gpx (application/gpx+xml, geographic fields)"),
+]
+
+ROUTE_DOCUMENTS: dict[int | str, dict[str, Any]] = {
+    200: {
+        "description": "the routes: JSON by default, GeoJSON or GPX 1.1 by ?format= or Accept",
+        "content": {MEDIA_TYPES[RouteFormat.GEOJSON]: {}, MEDIA_TYPES[RouteFormat.GPX]: {}},
+    }
+}
+"""OpenAPI for the two route endpoints: the extra media types they answer with."""
+
+_BY_MEDIA_TYPE = {media: fmt for fmt, media in MEDIA_TYPES.items()}
+
+
+def _accepted(accept: str) -> RouteFormat:
+    """The route format the ``Accept`` header prefers (highest q, then order); JSON when none is named."""
+    best: tuple[float, int, RouteFormat] | None = None
+    for order, item in enumerate(accept.split(",")):
+        media, *params = (part.strip().lower() for part in item.split(";"))
+        fmt = _BY_MEDIA_TYPE.get(media)
+        if fmt is None:
+            continue
+        q = 1.0
+        for param in params:
+            if param.startswith("q="):
+                try:
+                    q = float(param[2:])
+                except ValueError:
+                    q = 0.0
+        if q > 0 and (best is None or (q, -order) > (best[0], -best[1])):
+            best = (q, order, fmt)
+    return RouteFormat.JSON if best is None else best[2]
+
+
+def negotiate(request: Request, format_: str | None) -> RouteFormat:
+    """``?format=`` if given, else the ``Accept`` header."""
+    return RouteFormat(format_) if format_ is not None else _accepted(request.headers.get("accept", ""))
+
+
+def _path_result(path: dict[str, Any]) -> PathResult:
+    """A route answer (``PathResult.to_dict()`` plus lon/lat) back as a ``PathResult`` for the exporter."""
+    return PathResult(
+        start=(float(path["start"][0]), float(path["start"][1])),
+        reached=bool(path["reached"]),
+        steps=int(path["steps"]),
+        effort=float(path["effort"]),
+        time=float(path["time"]),
+        distance=float(path["distance"]),
+        points=np.asarray(path["points"], dtype=np.float64).reshape(-1, 2),
+        effort_ratio=path["effort_ratio"],
+        extra={key: path[key] for key in ("lonlat", "start_lonlat") if key in path},
+    )
+
+
+def route_document(paths: list[dict[str, Any]], fmt: RouteFormat, algorithm: str) -> dict[str, Any] | Response:
+    """The JSON answer as is, or the GeoJSON / GPX document of the routes."""
+    if fmt is RouteFormat.JSON:
+        return {"paths": paths}
+    try:
+        content, media_type = render_routes([_path_result(p) for p in paths], fmt, algorithm)
+    except InvalidInput as exc:
+        raise RequestValidationError([{"loc": ("query", "format"), "msg": exc.reason, "type": "invalid_input"}]) from None
+    return Response(content, media_type=media_type)
