@@ -1,5 +1,5 @@
 """Errors to HTTP, once: InvalidInput -> 422 naming the field, NotFound -> 404, Conflict -> 409,
-a lost database connection -> 503 with ``code: database_unavailable`` (the client may retry),
+a lost database connection -> 503 ``{"detail": {"code": "database_unavailable", "message"}}`` (the client may retry),
 a CMEMS ``ServiceUnavailable`` -> 503 (504 for ``cmems_timeout``) with ``{"detail": {"code", "message"}}``.
 
 The 422 body has FastAPI's own validation shape, so clients read one format:
@@ -60,12 +60,6 @@ class Message(BaseModel):
     detail: str
 
 
-class Unavailable(Message):
-    """A transient failure: ``code`` says which dependency, the client may retry after ``Retry-After`` s."""
-
-    code: str
-
-
 class Problem(BaseModel):
     """One reason a request was refused: where (``loc``), why (``msg``), which kind (``type``)."""
 
@@ -80,6 +74,18 @@ class ValidationProblems(BaseModel):
     detail: list[Problem]
 
 
+class ServiceProblem(BaseModel):
+    code: str
+    message: str
+
+
+class ServiceDown(BaseModel):
+    """A dependency (the database, CMEMS) cannot serve the request now: ``code`` says which and why,
+    ``message`` what to set or do; the client may retry after ``Retry-After`` s when it is sent."""
+
+    detail: ServiceProblem
+
+
 RETRY_AFTER_S = 2
 
 ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
@@ -88,7 +94,7 @@ ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
     403: {"model": Message, "description": "X-API-Key is not a configured key (writes only)"},
     404: {"model": Message, "description": "no such field, job or batch"},
     409: {"model": Message, "description": "the resource's state does not allow this yet"},
-    503: {"model": Unavailable, "description": "the database is unreachable; retry later"},
+    503: {"model": ServiceDown, "description": "the database (or CMEMS) is unreachable; retry later"},
 }
 """Documented on every /v1 route so clients (and schema fuzzers) know every answer they may get."""
 
@@ -98,20 +104,9 @@ def database_unavailable_response(_request: Request, exc: Exception) -> JSONResp
     reason = type(getattr(exc, "orig", None) or exc).__name__
     return JSONResponse(
         status_code=503,
-        content={"detail": f"the database is unavailable ({reason}); retry shortly", "code": "database_unavailable"},
+        content={"detail": {"code": "database_unavailable", "message": f"the database is unavailable ({reason}); retry shortly"}},
         headers={"Retry-After": str(RETRY_AFTER_S)},
     )
-
-
-class ServiceProblem(BaseModel):
-    code: str
-    message: str
-
-
-class ServiceDown(BaseModel):
-    """An upstream data service (CMEMS) cannot serve the request now: ``code`` says why, ``message`` what to set or do."""
-
-    detail: ServiceProblem
 
 
 def service_unavailable_response(_request: Request, exc: Exception) -> JSONResponse:

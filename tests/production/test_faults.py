@@ -86,7 +86,7 @@ def test_postgres_outage_answers_503_then_recovers(cluster: Cluster, postgres: P
                     client.get("/v1/jobs", params={"field_id": field_id}),
                     client.post("/v1/jobs", json={"field_id": field_id, "goal": GOAL, "algorithm": "qlearning", "episodes": 100}),
                 ):
-                    answers.append((response.status_code, response.json().get("code"), response.headers.get("retry-after")))
+                    answers.append((response.status_code, response.json()["detail"]["code"], response.headers.get("retry-after")))
                 time.sleep(0.2)
             ready = client.get("/readyz")
         finally:
