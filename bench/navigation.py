@@ -166,11 +166,16 @@ def quality_tables(runs: list[dict[str, Any]]) -> tuple[list[str], list[dict[str
 
 
 def lan_table(runs: list[dict[str, Any]]) -> list[str]:
+    """The paper's claim start by start, over the seeds whose route reached the goal with each reward.
+
+    A route that times out has no meaningful travel time, so it is counted (``reached``) but not
+    averaged; "holds" needs at least one arrival with each reward.
+    """
     lines = [
-        "### energy vs lan, start by start (mean over seeds): effort lower and time longer with energy?",
+        "### energy vs lan, start by start (mean over the seeds whose route arrived): effort lower and time longer with energy?",
         "",
-        "| scenario | algorithm | start | effort energy | effort lan | time energy | time lan | holds |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scenario | algorithm | start | arrived energy / lan | effort energy | effort lan | time energy | time lan | holds |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     keys = dict.fromkeys((r["scenario"], r["algorithm"]) for r in runs)
     for name, algorithm in keys:
@@ -181,13 +186,42 @@ def lan_table(runs: list[dict[str, Any]]) -> list[str]:
             continue
         starts = load_scenario(SCENARIOS / f"{name}.json").starts
         for i, s in enumerate(starts):
-            e = {rw: float(np.mean([r["effort"][i] for r in rows])) for rw, rows in by_reward.items()}
-            t = {rw: float(np.mean([r["time"][i] for r in rows])) for rw, rows in by_reward.items()}
+            arrived = {rw: [r for r in rows if r["reached"][i]] for rw, rows in by_reward.items()}
+            counts = f"{len(arrived['energy'])}/{len(by_reward['energy'])} / {len(arrived['lan'])}/{len(by_reward['lan'])}"
+            if not arrived["energy"] or not arrived["lan"]:
+                lines.append(f"| {name} | {algorithm} | ({s[0]:g}, {s[1]:g}) | {counts} | - | - | - | - | n/a |")
+                continue
+            e = {rw: float(np.mean([r["effort"][i] for r in rows])) for rw, rows in arrived.items()}
+            t = {rw: float(np.mean([r["time"][i] for r in rows])) for rw, rows in arrived.items()}
             holds = e["energy"] < e["lan"] and t["energy"] > t["lan"]
             lines.append(
-                f"| {name} | {algorithm} | ({s[0]:g}, {s[1]:g}) | {e['energy']:.1f} | {e['lan']:.1f} | {t['energy']:.0f} | {t['lan']:.0f} | {'yes' if holds else 'no'} |"
+                f"| {name} | {algorithm} | ({s[0]:g}, {s[1]:g}) | {counts} | {e['energy']:.1f} | {e['lan']:.1f} | {t['energy']:.0f} | {t['lan']:.0f} | {'yes' if holds else 'no'} |"
             )
     return lines
+
+
+def rescore(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Recompute ``ratio`` of stored runs against the current planner (routes do not depend on it)."""
+    references = {}
+    for name in dict.fromkeys(r["scenario"] for r in runs):
+        scenario = load_scenario(SCENARIOS / f"{name}.json")
+        references[name] = [p.effort if p.reached else float("nan") for p in Planner(scenario.world).routes(scenario.starts)]
+    for r in runs:
+        r["ratio"] = [e / ref for e, ref in zip(r["effort"], references[r["scenario"]], strict=True)]
+    return runs
+
+
+def report_quality(runs: list[dict[str, Any]], header: str) -> tuple[list[dict[str, Any]], list[str]]:
+    print(header)
+    lines, verdicts = quality_tables(runs)
+    print("\n".join(lines))
+    print("| target | scenario | measured | met |\n|---|---|---|---|")
+    for v in verdicts:
+        print(f"| {v['target']} | {v['scenario']} | {v['measured']} | {'yes' if v['met'] else 'NO'} |")
+    print()
+    lan = lan_table(runs)
+    print("\n".join(lan))
+    return verdicts, lan
 
 
 def main() -> None:
@@ -200,7 +234,14 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--out", type=Path, help="write the tables and raw numbers as JSON")
     parser.add_argument("--speed-only", action="store_true", help="only throughput, planner latency and DQN time per seed")
+    parser.add_argument("--rescore", type=Path, help="re-score the runs of an earlier --out file against the current planner")
     args = parser.parse_args()
+    if args.rescore:
+        runs = rescore(json.loads(args.rescore.read_text())["runs"])
+        verdicts, _ = report_quality(runs, f"## Route quality, re-scored from {args.rescore} ({len(runs)} training runs)\n")
+        if args.out:
+            args.out.write_text(json.dumps({"runs": runs, "verdicts": verdicts}, indent=1))
+        return
 
     print("## Tabular throughput (one core, 20,000-episode protocol, median of 3 seeds)\n")
     tp = throughput(args.episodes, 3)
@@ -229,15 +270,9 @@ def main() -> None:
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         runs = list(pool.map(run_one, jobs))
-    print(f"\n## Route quality ({len(runs)} training runs, {args.jobs} processes, {time.perf_counter() - started:.0f} s)\n")
-    lines, verdicts = quality_tables(runs)
-    print("\n".join(lines))
-    print("| target | scenario | measured | met |\n|---|---|---|---|")
-    for v in verdicts:
-        print(f"| {v['target']} | {v['scenario']} | {v['measured']} | {'yes' if v['met'] else 'NO'} |")
-    print()
-    lan = lan_table(runs)
-    print("\n".join(lan))
+    verdicts, _ = report_quality(
+        runs, f"\n## Route quality ({len(runs)} training runs, {args.jobs} processes, {time.perf_counter() - started:.0f} s)\n"
+    )
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"throughput": tp, "planner": pl, "runs": runs, "verdicts": verdicts}, indent=1))

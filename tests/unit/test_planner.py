@@ -15,17 +15,14 @@ from app.domain.navigation.world import World
 from tests.conftest import SCENARIOS, uniform_field
 
 
-def straight_effort_to_disc(start: np.ndarray, goal: np.ndarray, radius: float, c: np.ndarray, speed: float = 1.0) -> float:
-    """Best straight route to the goal disc in a uniform current c (beta = 2, kappa = 1).
+def straight_effort(start: np.ndarray, goal: np.ndarray, c: np.ndarray, speed: float = 1.0) -> float:
+    """Effort of the straight route in a uniform current c (beta = 2, kappa = 1): the optimum.
 
-    Along a straight segment of length L to P: E = L (V + |c|^2 / V) - 2 c . (P - A); in a uniform
-    current the straight line is optimal for a fixed end point, so minimise over P on the circle.
+    Along any route at ground speed V, E = integral (V^2 - 2 V d.c + |c|^2) dt = L (V + |c|^2 / V)
+    - 2 c . (goal - start): the second term does not depend on the route, so the shortest wins.
     """
-    angles = np.linspace(0, 2 * np.pi, 20001)
-    ends = goal + radius * np.column_stack([np.cos(angles), np.sin(angles)])
-    lengths = np.hypot(*(ends - start).T)
-    efforts = lengths * (speed + c @ c / speed) - 2 * (ends - start) @ c
-    return float(efforts.min())
+    length = float(np.hypot(*(goal - start)))
+    return length * (speed + c @ c / speed) - 2 * float((goal - start) @ c)
 
 
 def test_32_headings() -> None:
@@ -41,11 +38,11 @@ def test_uniform_current_optimum(current: tuple[float, float]) -> None:
     world = World(uniform_field(*current), (35.0, 25.0), Vessel(step_length=3.0))
     start = np.array([4.3, 3.7])
     route = Planner(world).route(start)
-    best = straight_effort_to_disc(start, np.array([35.0, 25.0]), 3.0, c)
+    best = straight_effort(start, np.array([35.0, 25.0]), c)
     assert route.reached
     assert route.effort >= best * 0.999  # nothing beats the optimum
     assert route.effort == pytest.approx(best, rel=0.02)  # lattice within 2 %
-    assert math.hypot(route.points[-1, 0] - 35, route.points[-1, 1] - 25) <= 3.0
+    assert route.points[-1].tolist() == [35.0, 25.0]  # to the goal itself
     assert route.time == pytest.approx(route.distance / 1.0)
 
 
@@ -57,8 +54,8 @@ def test_routes_avoid_obstacles() -> None:
     dense = np.vstack([np.linspace(a, b, 50) for a, b in zip(route.points[:-1], route.points[1:], strict=True)])
     assert not points_in_polygon(dense, island).any()
     assert route.points[:, 1].max() >= 22.0  # round the top of the wall
-    # Shortest way round: up to the corner (15, 22), over, and down to the goal disc.
-    assert route.distance == pytest.approx(math.hypot(10, 17) + 5 + math.hypot(15, 17) - 3, rel=0.03)
+    # Shortest way round: up to the corner (15, 22), over, and down to the goal.
+    assert route.distance == pytest.approx(math.hypot(10, 17) + 5 + math.hypot(15, 17), rel=0.03)
 
 
 def test_unreachable_goal_is_reported() -> None:
@@ -68,13 +65,17 @@ def test_unreachable_goal_is_reported() -> None:
     assert not route.reached and route.effort_ratio is None
 
 
-def test_exp1_matches_the_calibration_optimum() -> None:
-    """shared/notes/calibration.md: 0.5 m lattice, 32 headings, to the goal point: 52.9, 39.4, 39.3, 36.4."""
-    scenario = load_scenario(SCENARIOS / "paper-exp1.json")
-    world = World(scenario.flow, scenario.goal, scenario.vessel, goal_radius=0.3)
-    routes = Planner(world).routes(scenario.starts)
-    assert [r.effort for r in routes] == pytest.approx([52.9, 39.4, 39.3, 36.4], rel=0.03)
-    assert [r.time for r in routes] == pytest.approx([163.9, 174.5, 176.9, 86.7], rel=0.03)
+@pytest.mark.parametrize(
+    ("name", "efforts"),
+    [("paper-exp1", [52.9, 39.4, 39.3, 36.4]), ("paper-exp2", [66.2, 47.9, 45.4, 36.4])],
+)
+def test_the_calibration_optimum(name: str, efforts: list[float]) -> None:
+    """shared/notes/calibration.md: Dijkstra, 0.5 m lattice, 32 headings (a few per cent tolerance)."""
+    scenario = load_scenario(SCENARIOS / f"{name}.json")
+    routes = Planner(scenario.world).routes(scenario.starts)
+    assert [r.effort for r in routes] == pytest.approx(efforts, rel=0.02)
+    if name == "paper-exp1":
+        assert [r.time for r in routes] == pytest.approx([163.9, 174.5, 176.9, 86.7], rel=0.02)
 
 
 def test_exp2_routes_are_collision_free() -> None:

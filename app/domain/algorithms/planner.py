@@ -3,8 +3,11 @@
 The lattice has nodes every ``cell`` m (at most a quarter step) and 32 edge directions: the
 primitive offsets with coordinates up to 3 cells. Edge costs are the SPEC 1 effort integral of
 the straight edge at the vessel's speed, and edges are collision-checked like vessel steps.
-One search runs *backwards* from every node inside the goal disc, so a single run answers
-any number of starts.
+One search runs *backwards* from the goal, so a single run answers any number of starts.
+
+Routes end at the goal point itself: they are the full-knowledge reference optimum of
+``shared/notes/calibration.md`` (a learned route stops anywhere within the goal radius, so
+its ``effort_ratio`` is at most one step's effort more favourable than a like-for-like one).
 """
 
 from __future__ import annotations
@@ -73,8 +76,12 @@ def _heap_pop(hk, hv, size):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _cost_to_goal(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, offsets, free, is_goal, coll_spacing):  # type: ignore[no-untyped-def]
-    """Backward Dijkstra: ``dist[n]`` = least effort from node n to the goal disc, ``nxt[n]`` its successor."""
+def _cost_to_goal(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, offsets, free, goal_cost, coll_spacing):  # type: ignore[no-untyped-def]
+    """Backward Dijkstra: ``dist[n]`` = least effort from node n to the goal, ``nxt[n]`` its successor.
+
+    ``goal_cost[n]`` is the effort of the last leg from node n straight to the goal point (inf
+    for nodes not next to it); those nodes seed the search.
+    """
     n_nodes = nx * ny
     dist = np.full(n_nodes, np.inf)
     nxt = np.full(n_nodes, -1, dtype=np.int64)
@@ -84,9 +91,9 @@ def _cost_to_goal(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, off
     hv = np.empty(cap, dtype=np.int64)
     size = 0
     for n in range(n_nodes):
-        if is_goal[n]:
-            dist[n] = 0.0
-            size = _heap_push(hk, hv, size, 0.0, n)
+        if goal_cost[n] < np.inf:
+            dist[n] = goal_cost[n]
+            size = _heap_push(hk, hv, size, goal_cost[n], n)
     done = np.zeros(n_nodes, dtype=np.bool_)
     while size > 0:
         d, u, size = _heap_pop(hk, hv, size)
@@ -157,7 +164,11 @@ class Planner:
         a = w.arrays
         nodes = self.nodes
         free = ~w.obstacles.is_blocked(nodes) & w.bounds.contains(nodes)
-        is_goal = free & (np.hypot(nodes[:, 0] - w.goal[0], nodes[:, 1] - w.goal[1]) <= w.radius)
+        goal = np.asarray(w.goal, dtype=np.float64)
+        goal_cost = np.full(len(nodes), np.inf)
+        for n in np.flatnonzero(free & (np.hypot(*(nodes - goal).T) <= 2 * self.cell)):
+            if not w.segment_blocked(nodes[n], goal):
+                goal_cost[n] = w.polyline_effort(np.vstack([nodes[n], goal]))
         spacing = min(w.obstacles.cell, w.vessel.step_length / 10)
         dist, nxt = _cost_to_goal(
             a.vort,
@@ -173,7 +184,7 @@ class Planner:
             self.ny,
             self.offsets,
             free,
-            is_goal,
+            goal_cost,
             spacing,
         )
         return dist, nxt, free
@@ -217,7 +228,7 @@ class Planner:
         nodes = np.column_stack(
             [w.bounds.x_min + (np.array(chain) % self.nx) * self.cell, w.bounds.y_min + (np.array(chain) // self.nx) * self.cell]
         )
-        points = np.vstack([start, nodes])
+        points = np.vstack([start, nodes, np.asarray(w.goal, dtype=np.float64)])
         seg = np.hypot(*np.diff(points, axis=0).T)
         keep = np.concatenate([[True], seg > 0])
         points = points[keep]
