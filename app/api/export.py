@@ -7,6 +7,7 @@ JSON ``{"paths": [...]}``. GPX on a metric field is a 422 naming ``format``.
 
 from __future__ import annotations
 
+import json
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -73,10 +74,14 @@ def _path_result(path: dict[str, Any]) -> PathResult:
     )
 
 
-def route_document(paths: list[dict[str, Any]], fmt: RouteFormat, algorithm: str) -> dict[str, Any] | Response:
-    """The JSON answer as is, or the GeoJSON / GPX document of the routes."""
+def route_document(paths: list[dict[str, Any]], fmt: RouteFormat, algorithm: str) -> Response:
+    """The JSON answer, or the GeoJSON / GPX document of the routes.
+
+    JSON is encoded here, not re-validated against ``PathsOut``: the routes are built by our own
+    code in that shape, and validating a thousand points per route cost more than computing it.
+    """
     if fmt is RouteFormat.JSON:
-        return {"paths": paths}
+        return Response(json.dumps({"paths": paths}, allow_nan=False), media_type="application/json")
     try:
         content, media_type = render_routes([_path_result(p) for p in paths], fmt, algorithm)
     except InvalidInput as exc:

@@ -44,6 +44,7 @@ class JobContext:
     """What routing a succeeded job needs, loaded once."""
 
     job_id: str
+    algorithm: str
     field_id: str
     spec: WorldSpec
     world: World
@@ -105,7 +106,7 @@ class RouteService:
         def build() -> JobContext:
             starts = tuple((float(x), float(y)) for x, y in field.spec.get("starts", []))
             policy = policy_from_bytes(get_blob(session, policy_blob))
-            return JobContext(job.id, field.id, spec, world_for(field.id, flow, spec), policy, geo_frame(flow), starts)
+            return JobContext(job.id, job.algorithm, field.id, spec, world_for(field.id, flow, spec), policy, geo_frame(flow), starts)
 
         return self._jobs.get(job_id, build)
 
@@ -137,17 +138,22 @@ class RouteService:
                 self._rolled.put((key, start), with_lonlat(path.to_dict(), geo))
         return [self._lookup(self._rolled, (key, s)) for s in starts]
 
-    def job_paths(self, session: Session, job_id: str, starts: Any, starts_lonlat: Any = None) -> list[dict[str, Any]]:
-        """Greedy routes of the job's policy from each start (m, or lon/lat), with effort_ratio vs the planner."""
+    def job_paths(self, session: Session, job_id: str, starts: Any, starts_lonlat: Any = None) -> tuple[list[dict[str, Any]], str]:
+        """Greedy routes of the job's policy from each start (m, or lon/lat), with effort_ratio vs the planner,
+        and the job's algorithm."""
         ctx = self.job_context(session, job_id)
+        session.close()  # end the read before computing: on SQLite a transaction holds the database lock
         starts, where = metric_points(ctx.geo, starts, starts_lonlat, "starts", many=True)
         check_starts(ctx.world, starts, self.max_starts, where)
         points = [(float(x), float(y)) for x, y in starts]
-        return self._policy_routes(("job", ctx.job_id), ("field", ctx.field_id, ctx.spec), ctx.world, ctx.policy, ctx.geo, points)
+        return self._policy_routes(
+            ("job", ctx.job_id), ("field", ctx.field_id, ctx.spec), ctx.world, ctx.policy, ctx.geo, points
+        ), ctx.algorithm
 
     def field_plan(self, session: Session, field_id: str, body: PlanRequest) -> list[dict[str, Any]]:
         """The planner's minimum-effort routes (effort_ratio 1) on a stored field."""
         problem = resolve_problem(session, get_field(session, field_id), body)
+        session.close()  # end the read before computing: on SQLite a transaction holds the database lock
         geo = geo_frame(problem.flow)
         starts, where = metric_points(geo, body.starts, body.starts_lonlat, "starts", many=True)
         check_starts(problem.world, starts, self.max_starts, where)

@@ -72,11 +72,13 @@ def get_policy(job_id: str, session: SessionDep) -> Response:
 
 
 @router.post("/{job_id}/paths", response_model=PathsOut, responses=ROUTE_DOCUMENTS)
-def job_paths(job_id: str, body: PathsRequest, session: SessionDep, routes: RoutesDep, request: Request, format_: FormatQuery = None) -> Any:
+def job_paths(
+    job_id: str, body: PathsRequest, session: SessionDep, routes: RoutesDep, request: Request, format_: FormatQuery = None
+) -> Any:
     """The trained policy's routes from each start, with effort_ratio against the planner; JSON, GeoJSON or GPX."""
     fmt = negotiate(request, format_)
-    paths = routes.job_paths(session, job_id, body.starts, body.starts_lonlat)
-    return route_document(paths, fmt, svc.get_job(session, job_id).algorithm)
+    paths, algorithm = routes.job_paths(session, job_id, body.starts, body.starts_lonlat)
+    return route_document(paths, fmt, algorithm)
 
 
 @router.post("/{job_id}/evaluations", response_model=EvaluationOut)
