@@ -103,8 +103,8 @@ class Process:
 class Server(Process):
     """`flowroute serve` on a free port; ``url`` once /healthz answers."""
 
-    def __init__(self, env: dict[str, str], log: Path) -> None:
-        self.port = free_port()
+    def __init__(self, env: dict[str, str], log: Path, port: int | None = None) -> None:
+        self.port = port or free_port()  # a given port lets a restarted server keep its clients' URL
         super().__init__(["serve", "--port", str(self.port)], env, log)
         self.url = f"http://127.0.0.1:{self.port}"
         deadline = time.monotonic() + 90

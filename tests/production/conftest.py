@@ -24,7 +24,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.integration.conftest import FAST, Process, free_port
+from tests.integration.conftest import FAST, Process, Server, free_port
 
 RAY = str(Path(sys.executable).with_name("ray"))
 GOAL = [110, 90]
@@ -158,26 +158,6 @@ def ray_cluster() -> Iterator[RayHead]:
     head.stop()
 
 
-class Api(Process):
-    """``flowroute serve`` on ``port`` (a restart keeps the clients' URL); ready once /healthz answers."""
-
-    def __init__(self, env: dict[str, str], log: Path, port: int) -> None:
-        self.port = port
-        super().__init__(["serve", "--port", str(port)], env, log)
-        self.url = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"api exited with {self.proc.returncode}: {log.read_text()[-3000:]}")
-            try:
-                if httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.2)
-        raise RuntimeError(f"api did not start: {log.read_text()[-3000:]}")
-
-
 class Cluster:
     """API + workers of one test on one database; everything is stopped by ``close``."""
 
@@ -193,14 +173,14 @@ class Cluster:
         }
         self.ray = ray
         self.port = free_port()
-        self.server: Api | None = None
+        self.server: Server | None = None
         self.workers: list[Process] = []
         self._logs = 0
 
-    def start_api(self) -> Api:
+    def start_api(self) -> Server:
         """The API on this cluster's port (the same one after a restart)."""
         self._logs += 1
-        self.server = Api(self.env, self.tmp / f"api-{self._logs}.log", self.port)
+        self.server = Server(self.env, self.tmp / f"api-{self._logs}.log", self.port)
         return self.server
 
     def start_worker(self, slots: int = 1) -> Process:
