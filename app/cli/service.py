@@ -14,6 +14,7 @@ from app.settings import get_settings
 
 def _logging() -> None:
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # the viewer polls the API every 2 s
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
