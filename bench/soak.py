@@ -28,19 +28,11 @@ from typing import Any
 import httpx
 import numpy as np
 
-GOAL = [110, 90]
-STARTS = [[10, 20], [12, 80], [20, 85], [80, 10]]
-FIELD = {
-    "source": "lamb",
-    "name": "soak",
-    "bounds": {"x_min": 0, "x_max": 120, "y_min": 0, "y_max": 100},
-    "vortices": [
-        {"x": 30, "y": 30, "delta": 10, "gamma": -50},
-        {"x": 70, "y": 70, "delta": 10, "gamma": 50},
-        {"x": 30, "y": 70, "delta": 10, "gamma": 50},
-        {"x": 70, "y": 30, "delta": 10, "gamma": 50},
-    ],
-}
+from app.services.demo import EXP1, EXP1_GOAL
+
+GOAL = list(EXP1_GOAL)
+STARTS = EXP1["starts"]
+FIELD = {**EXP1, "name": "soak"}  # the demo's Exp 1 spec (the name does not count for identity)
 WARMUP_FRACTION = 0.2
 """Share of the requests after which memory is expected to have settled (caches filled, code paths compiled)."""
 

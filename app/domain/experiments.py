@@ -124,13 +124,8 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
     except InvalidInput as exc:
         raise InvalidInput(f"scenario.{exc.field}", exc.reason) from None
     for i, s in enumerate(starts):
-        check_start(world, s, f"scenario.starts[{i}]")
+        world.check_free(f"scenario.starts[{i}]", s)
     return scenario
-
-
-def check_start(world: World, start: FloatArray, field: str = "start") -> None:
-    """Raise ``InvalidInput`` naming ``field`` when a start is outside, blocked or not finite."""
-    world.check_free(field, start)
 
 
 def load_scenario(path: Path) -> Scenario:
