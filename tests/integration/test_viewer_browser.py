@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import re
 import shutil
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -94,7 +95,12 @@ def test_scene_renders_the_field_and_the_routes(setup: dict[str, Any]) -> None:
     assert near(loaded, tuple(geo.colormap_rgb(0.85))) > 2000
     assert near(empty, tuple(geo.colormap_rgb(0.05))) == 0
     # The routes layer: what it adds to the picture is mostly the selected job's colour (lines are lit,
-    # so the rendered shade is near, not equal to, the input colour).
+    # so the rendered shade is near, not equal to, the input colour). The planner's reference route is
+    # drawn asynchronously: wait for it, or it could appear between the two pictures.
+    deadline = time.monotonic() + 30
+    while "/planner/routes" not in viewer._handles and time.monotonic() < deadline:
+        time.sleep(0.2)
+    page.wait_for_timeout(500)
     with_routes = canvas_pixels(page)
     page.get_by_label("Routes", exact=True).uncheck()
     try:
