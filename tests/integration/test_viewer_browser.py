@@ -11,7 +11,6 @@ from __future__ import annotations
 import io
 import re
 import shutil
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -49,7 +48,8 @@ def setup() -> Iterator[dict[str, Any]]:
                 client = wait_for(lambda: next(iter(handle.server.get_clients().values()), None), 30, "the browser's websocket")
                 pose = geo.top_down_pose(handle.viewer.frame)
                 wait_for(lambda: np.allclose(client.camera.position, pose[0], atol=0.5), 30, "the top-down camera")
-                wait_for(lambda: handle.viewer.routes, 60, "the first routes")
+                # The planner's reference routes come last (after the learned ones): the pictures start from the full scene.
+                wait_for(lambda: handle.viewer.routes and "/planner/routes" in handle.viewer._handles, 120, "the first routes")
                 yield {"sandbox": sandbox, "viewer": handle.viewer, "page": page, "client": client, "jobs": jobs, "spec": spec}
                 browser.close()
         finally:
@@ -94,24 +94,20 @@ def test_scene_renders_the_field_and_the_routes(setup: dict[str, Any]) -> None:
     assert near(loaded, tuple(geo.colormap_rgb(0.05))) > 2000
     assert near(loaded, tuple(geo.colormap_rgb(0.85))) > 2000
     assert near(empty, tuple(geo.colormap_rgb(0.05))) == 0
-    # The routes layer: what it adds to the picture is mostly the selected job's colour (lines are lit,
-    # so the rendered shade is near, not equal to, the input colour). The planner's reference route is
-    # drawn asynchronously: wait for it, or it could appear between the two pictures.
-    deadline = time.monotonic() + 30
-    while "/planner/routes" not in viewer._handles and time.monotonic() < deadline:
-        time.sleep(0.2)
-    page.wait_for_timeout(500)
+    # The routes layer: the selected job's colour is on the map with it and gone without it (lines are lit, so
+    # the rendered shade is near, not equal to, the input colour; viridis, land and the white planner are far).
+    # Counting that colour, rather than diffing the two pictures, keeps the check blind to anything else that
+    # is redrawn in between (the arrows re-space when the camera settles).
+    job = viewer._selected_jobs()[0]
+    route_rgb = tuple(geo.route_color(job["algorithm"], job["reward"]))
     with_routes = canvas_pixels(page)
     page.get_by_label("Routes", exact=True).uncheck()
     try:
         without_routes = canvas_pixels(page)
     finally:
         page.get_by_label("Routes", exact=True).check()
-    changed = np.abs(with_routes.astype(int) - without_routes.astype(int)).sum(axis=-1) > 30
-    assert changed.sum() > 1500
-    job = viewer._selected_jobs()[0]
-    route_rgb = np.array(geo.route_color(job["algorithm"], job["reward"]))
-    assert (np.abs(with_routes[changed].astype(int) - route_rgb).sum(axis=-1) < 70).mean() > 0.3  # the rest: anti-aliased edges
+    assert near(with_routes, route_rgb, 70) > 1500
+    assert near(without_routes, route_rgb, 70) < 50
     assert "/planner/routes" in viewer._handles
     page.get_by_text("planner", exact=True).first.wait_for(timeout=5_000)
 
