@@ -38,7 +38,7 @@ def create_app(settings: Settings | None = None, run_worker: bool | None = None)
                 ensure_demo(session, settings)
         app.state.settings = settings
         app.state.sessions = sessions
-        app.state.routes = RouteService(settings.cache_size, settings.max_starts)
+        app.state.routes = RouteService(sessions, settings.cache_size, settings.max_starts)
         stop = threading.Event()
         thread = None
         if with_worker:

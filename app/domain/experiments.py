@@ -123,8 +123,7 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
         world = scenario.world
     except InvalidInput as exc:
         raise InvalidInput(f"scenario.{exc.field}", exc.reason) from None
-    for i, s in enumerate(starts):
-        world.check_free(f"scenario.starts[{i}]", s)
+    world.check_all_free("scenario.starts", starts)
     return scenario
 
 

@@ -171,8 +171,7 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
             self._seed(seed)
         if options and "starts" in options:
             starts = np.asarray(options["starts"], dtype=np.float64).reshape(self.num_envs, 2)
-            for i, s in enumerate(starts):
-                self.world.check_free(f"starts[{i}]", s)
+            self.world.check_all_free("starts", starts)
             self.env.reset(starts)
         else:
             self._new_starts(np.ones(self.num_envs, dtype=bool))

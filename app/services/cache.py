@@ -30,13 +30,16 @@ class BuildOnceLRU(Generic[V]):
             with self._lock:
                 if key in self._items:
                     return self._items[key]
-            value = build()
-            with self._lock:
-                self._items[key] = value
-                self._items.move_to_end(key)
-                while len(self._items) > self.maxsize:
-                    self._items.popitem(last=False)
-                self._building.pop(key, None)
+            try:
+                value = build()
+                with self._lock:
+                    self._items[key] = value
+                    self._items.move_to_end(key)
+                    while len(self._items) > self.maxsize:
+                        self._items.popitem(last=False)
+            finally:
+                with self._lock:
+                    self._building.pop(key, None)  # a failed build (unknown job) leaves nothing behind
             return value
 
     def peek(self, key: Hashable) -> V | None:

@@ -8,12 +8,11 @@ problem, and each start's finished route.
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from app.domain.algorithms.planner import Planner
 from app.domain.algorithms.policy import AnyPolicy, policy_from_bytes
@@ -53,12 +52,9 @@ class JobContext:
     default_starts: tuple[Start, ...]
 
 
-@dataclass
-class LockedPlanner:
-    """A planner and the lock serialising its use (its lattice search is built lazily, once)."""
-
-    planner: Planner
-    lock: threading.Lock
+def planner_key(ctx: JobContext) -> tuple[Any, ...]:
+    """The navigation problem of a job's routes: its planner is shared with ``/plan`` on the same inputs."""
+    return ("field", ctx.field_id, ctx.spec)
 
 
 def world_spec_of(job: JobRecord) -> WorldSpec:
@@ -83,43 +79,49 @@ def with_lonlat(path: dict[str, Any], geo: GeoFrame | None) -> dict[str, Any]:
 class RouteService:
     """Per-process caches and the three route use-cases."""
 
-    def __init__(self, cache_size: int, max_starts: int) -> None:
+    def __init__(self, sessions: sessionmaker[Session], cache_size: int, max_starts: int) -> None:
+        self.sessions = sessions
+        """Opened only to load a job's context: a warm query never touches the database."""
         self.max_starts = max_starts
         self._jobs: BuildOnceLRU[JobContext] = BuildOnceLRU(cache_size)
-        self._planners: BuildOnceLRU[LockedPlanner] = BuildOnceLRU(cache_size)
+        self._planners: BuildOnceLRU[Planner] = BuildOnceLRU(cache_size)
         self._planned: BuildOnceLRU[PathResult] = BuildOnceLRU(RESULT_CACHE_SIZE)
         self._rolled: BuildOnceLRU[dict[str, Any]] = BuildOnceLRU(RESULT_CACHE_SIZE)
 
-    def job_context(self, session: Session, job_id: str) -> JobContext:
+    def job_context(self, job_id: str) -> JobContext:
         """The routing context of a succeeded job (404 unknown, 409 not succeeded)."""
         cached = self._jobs.peek(job_id)
         if cached is not None:
             return cached
-        job = get_job(session, job_id)
-        if job.status != JobStatus.SUCCEEDED.value or job.policy_blob_id is None:
-            raise Conflict(f"job {job_id} is {job.status}; paths need a succeeded job")
-        field = get_field(session, job.field_id)
-        flow = flow_of(session, field)
-        spec = world_spec_of(job)
-        policy_blob = job.policy_blob_id
 
         def build() -> JobContext:
-            starts = tuple((float(x), float(y)) for x, y in field.spec.get("starts", []))
-            policy = policy_from_bytes(get_blob(session, policy_blob))
+            with self.sessions() as session:
+                job = get_job(session, job_id)
+                if job.status != JobStatus.SUCCEEDED.value or job.policy_blob_id is None:
+                    raise Conflict(f"job {job_id} is {job.status}; paths need a succeeded job")
+                field = get_field(session, job.field_id)
+                flow = flow_of(session, field)
+                spec = world_spec_of(job)
+                starts = tuple((float(x), float(y)) for x, y in field.spec.get("starts", []))
+                policy = policy_from_bytes(get_blob(session, job.policy_blob_id))
             return JobContext(job.id, job.algorithm, field.id, spec, world_for(field.id, flow, spec), policy, geo_frame(flow), starts)
 
         return self._jobs.get(job_id, build)
 
-    def _planner(self, key: Any, world: World) -> LockedPlanner:
-        return self._planners.get(key, lambda: LockedPlanner(Planner(world), threading.Lock()))
+    def is_warm(self, job_id: str) -> bool:
+        """Whether ``job_paths`` would only compute routes: the job's context and its planner are loaded."""
+        ctx = self._jobs.peek(job_id)
+        return ctx is not None and self._planners.peek(planner_key(ctx)) is not None
+
+    def _planner(self, key: Any, world: World) -> Planner:
+        """One planner per navigation problem, its search built once (concurrent requests wait for it)."""
+        return self._planners.get(key, lambda: Planner(world).prepare())
 
     def _planned_routes(self, key: Any, world: World, starts: list[Start]) -> list[PathResult]:
         missing = [s for s in dict.fromkeys(starts) if self._planned.peek((key, s)) is None]
         if missing:
-            locked = self._planner(key, world)
-            with locked.lock:
-                for start, path in zip(missing, locked.planner.routes(np.array(missing)), strict=True):
-                    self._planned.put((key, start), path)
+            for start, path in zip(missing, self._planner(key, world).routes(np.array(missing)), strict=True):
+                self._planned.put((key, start), path)
         return [self._lookup(self._planned, (key, s)) for s in starts]
 
     @staticmethod
@@ -138,17 +140,14 @@ class RouteService:
                 self._rolled.put((key, start), with_lonlat(path.to_dict(), geo))
         return [self._lookup(self._rolled, (key, s)) for s in starts]
 
-    def job_paths(self, session: Session, job_id: str, starts: Any, starts_lonlat: Any = None) -> tuple[list[dict[str, Any]], str]:
+    def job_paths(self, job_id: str, starts: Any, starts_lonlat: Any = None) -> tuple[list[dict[str, Any]], str]:
         """Greedy routes of the job's policy from each start (m, or lon/lat), with effort_ratio vs the planner,
         and the job's algorithm."""
-        ctx = self.job_context(session, job_id)
-        session.close()  # end the read before computing: on SQLite a transaction holds the database lock
+        ctx = self.job_context(job_id)
         starts, where = metric_points(ctx.geo, starts, starts_lonlat, "starts", many=True)
         check_starts(ctx.world, starts, self.max_starts, where)
         points = [(float(x), float(y)) for x, y in starts]
-        return self._policy_routes(
-            ("job", ctx.job_id), ("field", ctx.field_id, ctx.spec), ctx.world, ctx.policy, ctx.geo, points
-        ), ctx.algorithm
+        return self._policy_routes(("job", ctx.job_id), planner_key(ctx), ctx.world, ctx.policy, ctx.geo, points), ctx.algorithm
 
     def field_plan(self, session: Session, field_id: str, body: PlanRequest) -> list[dict[str, Any]]:
         """The planner's minimum-effort routes (effort_ratio 1) on a stored field."""
@@ -162,10 +161,10 @@ class RouteService:
         return [with_lonlat(p.to_dict(), geo) for p in routes]
 
     def evaluate(
-        self, session: Session, job_id: str, move_vortex: int, percent: float, starts: list[Start] | None
+        self, job_id: str, move_vortex: int, percent: float, starts: list[Start] | None
     ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
         """Zero-shot: the job's frozen policy on its field with vortex ``move_vortex`` moved by ``percent`` %."""
-        ctx = self.job_context(session, job_id)
+        ctx = self.job_context(job_id)
         if starts is None:
             if not ctx.default_starts:
                 raise InvalidInput("starts", "required: the job's field has no default starts")

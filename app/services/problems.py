@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 from app.domain.errors import InvalidInput
@@ -78,5 +79,4 @@ def check_starts(world: World, starts: Any, limit: int, where: str = "starts") -
     """Every start inside the workspace and free; at most ``limit`` of them."""
     if len(starts) > limit:
         raise InvalidInput(where, f"at most {limit} starts per request, got {len(starts)}")
-    for i, start in enumerate(starts):
-        world.check_free(f"{where}[{i}]", start)
+    world.check_all_free(where, np.asarray(starts, dtype=np.float64))

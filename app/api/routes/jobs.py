@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from fastapi import APIRouter, Query, Request, Response, status
+from fastapi.concurrency import run_in_threadpool
 
 from app.api.deps import RoutesDep, SessionDep, SettingsDep
 from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, route_document
@@ -17,6 +18,9 @@ from app.storage.blobs import OCTET_STREAM, get_blob
 from app.storage.models import JobStatus
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+
+INLINE_STARTS = 8
+"""Path queries up to this many starts on a loaded job skip the thread pool (see ``job_paths``)."""
 
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobPublic)
@@ -72,17 +76,26 @@ def get_policy(job_id: str, session: SessionDep) -> Response:
 
 
 @router.post("/{job_id}/paths", response_model=PathsOut, responses=ROUTE_DOCUMENTS)
-def job_paths(
-    job_id: str, body: PathsRequest, session: SessionDep, routes: RoutesDep, request: Request, format_: FormatQuery = None
-) -> Any:
-    """The trained policy's routes from each start, with effort_ratio against the planner; JSON, GeoJSON or GPX."""
+async def job_paths(job_id: str, body: PathsRequest, routes: RoutesDep, request: Request, format_: FormatQuery = None) -> Any:
+    """The trained policy's routes from each start, with effort_ratio against the planner; JSON, GeoJSON or GPX.
+
+    A small query on a loaded job is answered on the event loop (well under a millisecond per start;
+    the hop to a worker thread cost more than the routes); loading a job or its planner, or a large
+    query, runs in the thread pool.
+    """
     fmt = negotiate(request, format_)
-    paths, algorithm = routes.job_paths(session, job_id, body.starts, body.starts_lonlat)
-    return route_document(paths, fmt, algorithm)
+
+    def answer() -> Response:
+        paths, algorithm = routes.job_paths(job_id, body.starts, body.starts_lonlat)
+        return route_document(paths, fmt, algorithm)
+
+    if len(body.starts or body.starts_lonlat or ()) <= INLINE_STARTS and routes.is_warm(job_id):
+        return answer()
+    return await run_in_threadpool(answer)
 
 
 @router.post("/{job_id}/evaluations", response_model=EvaluationOut)
-def evaluate(job_id: str, body: EvaluationRequest, session: SessionDep, routes: RoutesDep) -> Any:
+def evaluate(job_id: str, body: EvaluationRequest, routes: RoutesDep) -> Any:
     """Zero-shot: the frozen policy on the field with one vortex moved (paper Exp 3/4)."""
-    paths, field = routes.evaluate(session, job_id, body.move_vortex, body.percent, body.starts)
+    paths, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts)
     return {"paths": paths, "field": field}

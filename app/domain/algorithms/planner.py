@@ -128,6 +128,48 @@ def _cost_to_goal(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, off
     return dist, nxt
 
 
+@njit(cache=True)
+def _entry_chain(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, dist, nxt, free, sx, sy, coll_spacing):  # type: ignore[no-untyped-def]
+    """The lattice nodes of the route from (sx, sy) (the entry node, then its successors to the
+    goal) and the route's effort.
+
+    The entry is the node within 1, then 2, then 3 cells of the start, reachable by a straight
+    collision-free leg, with the least leg effort plus cost-to-goal (that sum is the route's
+    effort: the search added up the same edge integrals); no nodes when there is none.
+    """
+    ci = round((sx - x0) / h)
+    cj = round((sy - y0) / h)
+    best = -1
+    best_cost = np.inf
+    for r in range(1, 4):
+        for j in range(max(0, cj - r), min(ny, cj + r + 1)):
+            for i in range(max(0, ci - r), min(nx, ci + r + 1)):
+                n = j * nx + i
+                if not free[n] or not np.isfinite(dist[n]):
+                    continue
+                x = x0 + i * h
+                y = y0 + j * h
+                n_samples = max(1, math.ceil(math.hypot(x - sx, y - sy) / coll_spacing))
+                if k.segment_blocked(obst, ogeom, params, sx, sy, x, y, n_samples):
+                    continue
+                cost = dist[n] + k.segment_effort(vort, grid, ggeom, params, sx, sy, x, y)
+                if cost < best_cost:
+                    best, best_cost = n, cost
+        if best >= 0:
+            break
+    length = 0
+    n = best
+    while n >= 0:
+        length += 1
+        n = nxt[n]
+    chain = np.empty(length, dtype=np.int64)
+    n = best
+    for m in range(length):
+        chain[m] = n
+        n = nxt[n]
+    return chain, best_cost
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     """Lattice resolution: ``cell_fraction`` of a step per cell (<= 1/4), ``reach`` 3 = 32 headings."""
@@ -151,6 +193,8 @@ class Planner:
         self.nx = math.floor(b.width / h) + 1
         self.ny = math.floor(b.height / h) + 1
         self.offsets = lattice_offsets(self.config.reach)
+        self.spacing = min(world.obstacles.cell, world.vessel.step_length / 10)
+        """Collision-sampling spacing of lattice edges and entry legs: that of vessel steps."""
 
     @property
     def nodes(self) -> FloatArray:
@@ -169,7 +213,6 @@ class Planner:
         for n in np.flatnonzero(free & (np.hypot(*(nodes - goal).T) <= 2 * self.cell)):
             if not w.segment_blocked(nodes[n], goal):
                 goal_cost[n] = w.polyline_effort(np.vstack([nodes[n], goal]))
-        spacing = min(w.obstacles.cell, w.vessel.step_length / 10)
         dist, nxt = _cost_to_goal(
             a.vort,
             a.grid,
@@ -185,32 +228,14 @@ class Planner:
             self.offsets,
             free,
             goal_cost,
-            spacing,
+            self.spacing,
         )
         return dist, nxt, free
 
-    def _entry_node(self, start: FloatArray) -> int:
-        """The reachable lattice node near ``start`` with the least total effort to the goal."""
-        dist, _, free = self._search
-        b = self.world.bounds
-        ci = round((start[0] - b.x_min) / self.cell)
-        cj = round((start[1] - b.y_min) / self.cell)
-        best, best_cost = -1, math.inf
-        for r in range(1, 4):
-            for j in range(max(0, cj - r), min(self.ny, cj + r + 1)):
-                for i in range(max(0, ci - r), min(self.nx, ci + r + 1)):
-                    n = j * self.nx + i
-                    if not free[n] or not math.isfinite(dist[n]):
-                        continue
-                    node = np.array([b.x_min + i * self.cell, b.y_min + j * self.cell])
-                    if self.world.segment_blocked(start, node):
-                        continue
-                    cost = dist[n] + self.world.polyline_effort(np.vstack([start, node]))
-                    if cost < best_cost:
-                        best, best_cost = n, cost
-            if best >= 0:
-                return best
-        return -1
+    def prepare(self) -> Planner:
+        """Run the lattice search now instead of on the first route; routes only read it afterwards."""
+        _ = self._search
+        return self
 
     def route(self, start: FloatArray) -> PathResult:
         """The minimum-effort route from ``start`` (2,) m; ``reached`` False when none exists."""
@@ -218,26 +243,25 @@ class Planner:
         w = self.world
         if math.hypot(start[0] - w.goal[0], start[1] - w.goal[1]) <= w.radius:
             return PathResult((float(start[0]), float(start[1])), True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0)
-        _, nxt, _ = self._search
-        n = self._entry_node(start)
-        if n < 0:
+        dist, nxt, free = self._search
+        a = w.arrays
+        b = w.bounds
+        chain, effort = _entry_chain(
+            a.vort, a.grid, a.ggeom, a.obst, a.ogeom, a.params, b.x_min, b.y_min, self.cell, self.nx, self.ny, dist, nxt, free,
+            float(start[0]), float(start[1]), self.spacing,
+        )  # fmt: skip
+        if len(chain) == 0:
             return PathResult((float(start[0]), float(start[1])), False, 0, 0.0, 0.0, 0.0, start[None].copy(), None)
-        chain = [n]
-        while nxt[chain[-1]] >= 0:
-            chain.append(int(nxt[chain[-1]]))
-        nodes = np.column_stack(
-            [w.bounds.x_min + (np.array(chain) % self.nx) * self.cell, w.bounds.y_min + (np.array(chain) // self.nx) * self.cell]
-        )
+        nodes = np.column_stack([b.x_min + (chain % self.nx) * self.cell, b.y_min + (chain // self.nx) * self.cell])
         points = np.vstack([start, nodes, np.asarray(w.goal, dtype=np.float64)])
         seg = np.hypot(*np.diff(points, axis=0).T)
-        keep = np.concatenate([[True], seg > 0])
-        points = points[keep]
-        distance = float(np.hypot(*np.diff(points, axis=0).T).sum())
+        points = points[np.concatenate([[True], seg > 0])]
+        distance = float(seg.sum())
         return PathResult(
             start=(float(start[0]), float(start[1])),
             reached=True,
             steps=len(points) - 1,
-            effort=w.polyline_effort(points),
+            effort=float(effort),
             time=distance / w.vessel.speed,
             distance=distance,
             points=points,

@@ -57,7 +57,7 @@ class PathResult:
             "time": round(float(self.time), 6),
             "distance": round(float(self.distance), 6),
             "effort_ratio": None if self.effort_ratio is None else round(float(self.effort_ratio), 6),
-            "points": [[round(float(x), 4), round(float(y), 4)] for x, y in self.points],
+            "points": np.round(np.asarray(self.points, dtype=np.float64).reshape(-1, 2), 4).tolist(),
         }
         out.update(self.extra)
         return out

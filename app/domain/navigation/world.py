@@ -97,6 +97,15 @@ class World:
         if self.obstacles.is_blocked(p[None])[0]:
             raise InvalidInput(name, f"({p[0]:g}, {p[1]:g}) is inside an obstacle or on land")
 
+    def check_all_free(self, name: str, points: FloatArray) -> None:
+        """``check_free`` of every point (n, 2) in one vectorised pass; the error names ``name[i]``, the first bad one."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        finite = np.asarray(np.isfinite(p).all(axis=1), dtype=np.bool_)
+        bad = ~finite | ~self.bounds.contains(p) | self.obstacles.is_blocked(np.where(finite[:, None], p, 0.0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            self.check_free(f"{name}[{i}]", p[i])
+
     @cached_property
     def arrays(self) -> WorldArrays:
         b = self.bounds
