@@ -222,9 +222,9 @@ class Viewer:
         self.starts = default_starts(field["bounds"])
         self.routes, self.planner_routes = {}, []
         self.jobs, self.selections = [], {}
-        self._drop("/")
         self._arrow_spacing = geo.arrow_spacing(max(self.frame.width, self.frame.height), int(self.density.value))
-        with self.server.atomic():
+        with self.server.atomic():  # the browser never shows the half-cleared scene
+            self._drop("/")
             self._draw_field()
             self._draw_arrows()
             self._draw_labels()
@@ -394,10 +394,11 @@ class Viewer:
 
     def _on_job_choice(self) -> None:
         self.routes = {}
-        self._drop("/paths")
         if self.grid is None:
+            self._drop("/paths")
             return
         with self.server.atomic():
+            self._drop("/paths")
             self._draw_obstacles()
             self._query_routes()
             self._draw_routes()
