@@ -50,7 +50,8 @@ class SoakResult:
 
     latencies: dict[str, list[float]] = field(default_factory=lambda: {"submit": [], "paths": []})
     statuses: dict[int, int] = field(default_factory=dict)
-    transport_errors: int = 0
+    transport_errors: dict[str, int] = field(default_factory=dict)
+    """Requests that got no HTTP answer, by exception type."""
     job_ids: list[str] = field(default_factory=list)
     wall_s: float = 0.0
     rss: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
@@ -92,8 +93,9 @@ async def run_load(
             started = time.perf_counter()
             try:
                 response = await request
-            except httpx.TransportError:
-                result.transport_errors += 1
+            except httpx.TransportError as exc:
+                name = f"{kind}: {type(exc).__name__}"
+                result.transport_errors[name] = result.transport_errors.get(name, 0) + 1
                 continue
             finally:
                 done += 1
@@ -157,7 +159,8 @@ def table(result: SoakResult, jobs: dict[str, int]) -> str:
             lines.append(f"{kind:10s} {ms.size:6d} {np.percentile(ms, 50):8.1f} {np.percentile(ms, 99):8.1f} {ms.max():8.1f}")
     n = sum(len(v) for v in result.latencies.values())
     lines.append(f"throughput {n / result.wall_s:.0f} req/s over {result.wall_s:.1f} s; statuses {dict(sorted(result.statuses.items()))}")
-    lines.append(f"5xx {result.server_errors}, transport errors {result.transport_errors}; submitted jobs: {jobs}")
+    lost = sum(result.transport_errors.values())
+    lines.append(f"5xx {result.server_errors}, transport errors {lost} {result.transport_errors or ''}; submitted jobs: {jobs}")
     for name in result.rss:
         first, last = result.rss[name][0][1], result.rss[name][-1][1]
         lines.append(
