@@ -394,11 +394,10 @@ class Viewer:
 
     def _on_job_choice(self) -> None:
         self.routes = {}
-        if self.grid is None:
+        with self.server.atomic():  # the browser never shows the old routes cleared before the new ones
             self._drop("/paths")
-            return
-        with self.server.atomic():
-            self._drop("/paths")
+            if self.grid is None:
+                return
             self._draw_obstacles()
             self._query_routes()
             self._draw_routes()

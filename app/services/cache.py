@@ -32,11 +32,7 @@ class BuildOnceLRU(Generic[V]):
                     return self._items[key]
             try:
                 value = build()
-                with self._lock:
-                    self._items[key] = value
-                    self._items.move_to_end(key)
-                    while len(self._items) > self.maxsize:
-                        self._items.popitem(last=False)
+                self.put(key, value)
             finally:
                 with self._lock:
                     self._building.pop(key, None)  # a failed build (unknown job) leaves nothing behind

@@ -52,9 +52,9 @@ class JobContext:
     default_starts: tuple[Start, ...]
 
 
-def planner_key(ctx: JobContext) -> tuple[Any, ...]:
-    """The navigation problem of a job's routes: its planner is shared with ``/plan`` on the same inputs."""
-    return ("field", ctx.field_id, ctx.spec)
+def planner_key(field_id: str, spec: WorldSpec) -> tuple[Any, ...]:
+    """The navigation problem on a stored field: a job's routes and ``/plan`` on the same inputs share its planner."""
+    return ("field", field_id, spec)
 
 
 def world_spec_of(job: JobRecord) -> WorldSpec:
@@ -111,7 +111,7 @@ class RouteService:
     def is_warm(self, job_id: str) -> bool:
         """Whether ``job_paths`` would only compute routes: the job's context and its planner are loaded."""
         ctx = self._jobs.peek(job_id)
-        return ctx is not None and self._planners.peek(planner_key(ctx)) is not None
+        return ctx is not None and self._planners.peek(planner_key(ctx.field_id, ctx.spec)) is not None
 
     def _planner(self, key: Any, world: World) -> Planner:
         """One planner per navigation problem, its search built once (concurrent requests wait for it)."""
@@ -147,7 +147,7 @@ class RouteService:
         starts, where = metric_points(ctx.geo, starts, starts_lonlat, "starts", many=True)
         check_starts(ctx.world, starts, self.max_starts, where)
         points = [(float(x), float(y)) for x, y in starts]
-        return self._policy_routes(("job", ctx.job_id), planner_key(ctx), ctx.world, ctx.policy, ctx.geo, points), ctx.algorithm
+        return self._policy_routes(("job", ctx.job_id), planner_key(ctx.field_id, ctx.spec), ctx.world, ctx.policy, ctx.geo, points), ctx.algorithm
 
     def field_plan(self, session: Session, field_id: str, body: PlanRequest) -> list[dict[str, Any]]:
         """The planner's minimum-effort routes (effort_ratio 1) on a stored field."""
@@ -157,7 +157,7 @@ class RouteService:
         starts, where = metric_points(geo, body.starts, body.starts_lonlat, "starts", many=True)
         check_starts(problem.world, starts, self.max_starts, where)
         points = [(float(x), float(y)) for x, y in starts]
-        routes = self._planned_routes(("field", field_id, problem.spec), problem.world, points)
+        routes = self._planned_routes(planner_key(field_id, problem.spec), problem.world, points)
         return [with_lonlat(p.to_dict(), geo) for p in routes]
 
     def evaluate(

@@ -193,8 +193,6 @@ class Planner:
         self.nx = math.floor(b.width / h) + 1
         self.ny = math.floor(b.height / h) + 1
         self.offsets = lattice_offsets(self.config.reach)
-        self.spacing = min(world.obstacles.cell, world.vessel.step_length / 10)
-        """Collision-sampling spacing of lattice edges and entry legs: that of vessel steps."""
 
     @property
     def nodes(self) -> FloatArray:
@@ -228,7 +226,7 @@ class Planner:
             self.offsets,
             free,
             goal_cost,
-            self.spacing,
+            w.collision_spacing,
         )
         return dist, nxt, free
 
@@ -248,7 +246,7 @@ class Planner:
         b = w.bounds
         chain, effort = _entry_chain(
             a.vort, a.grid, a.ggeom, a.obst, a.ogeom, a.params, b.x_min, b.y_min, self.cell, self.nx, self.ny, dist, nxt, free,
-            float(start[0]), float(start[1]), self.spacing,
+            float(start[0]), float(start[1]), w.collision_spacing,
         )  # fmt: skip
         if len(chain) == 0:
             return PathResult((float(start[0]), float(start[1])), False, 0, 0.0, 0.0, 0.0, start[None].copy(), None)

@@ -83,6 +83,11 @@ class World:
         return max_flow_speed(self.flow)
 
     @property
+    def collision_spacing(self) -> float:
+        """Distance between collision samples along any segment: <= step/10 and <= the raster cell (SPEC 1)."""
+        return min(self.obstacles.cell, self.vessel.step_length / 10)
+
+    @property
     def collision_samples(self) -> int:
         """Samples per step: spacing <= step/10 and <= the raster cell (SPEC 1)."""
         return max(10, math.ceil(self.vessel.step_length / self.obstacles.cell))
@@ -152,5 +157,5 @@ class World:
         """Dense collision test of one segment (spacing no coarser than the raster)."""
         w = self.arrays
         length = float(np.hypot(*(np.asarray(b_xy) - np.asarray(a_xy))))
-        n = max(1, math.ceil(length / min(self.obstacles.cell, self.vessel.step_length / 10)))
+        n = max(1, math.ceil(length / self.collision_spacing))
         return bool(k.segment_blocked(w.obst, w.ogeom, w.params, a_xy[0], a_xy[1], b_xy[0], b_xy[1], n))
