@@ -6,4 +6,4 @@ cd "$(dirname "$0")"
 . .venv/bin/activate
 ruff check .
 mypy app workers frontend bench
-python -m pytest -q "$@"
+python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder "$@"  # two workers, groups in file order: the long ones first (tests/conftest.py)

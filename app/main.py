@@ -9,11 +9,13 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI
+from fastapi_offline import FastAPIOffline
 
 from app.api import errors
-from app.api.middleware import BodySizeLimit
+from app.api.middleware import BodyGuard, BodySizeLimit
 from app.api.routes import batches, fields, health, jobs
 from app.api.security import require_api_key
+from app.services import heap
 from app.services.demo import ensure_demo
 from app.services.paths import RouteService
 from app.settings import Settings, get_settings
@@ -21,6 +23,12 @@ from app.storage.db import make_engine, make_session_factory
 from app.storage.migrate import upgrade
 
 log = logging.getLogger("flowroute")
+
+WORKER_STOP_SECONDS = 4.0
+"""Shutdown waits this long for the embedded worker to give its jobs back (SIGTERM to exit within 5 s)."""
+
+MULTIPART_PATHS = frozenset({"/v1/fields"})
+"""The only route that takes files (a NetCDF upload); every other write takes application/json."""
 
 
 def create_app(settings: Settings | None = None, run_worker: bool | None = None) -> FastAPI:
@@ -30,15 +38,17 @@ def create_app(settings: Settings | None = None, run_worker: bool | None = None)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        heap.limit_arenas()  # before the threadpool's threads exist: they share few arenas and reuse freed memory
         engine = make_engine(settings.database_url)
         upgrade(engine)
         sessions = make_session_factory(engine)
         if settings.demo_field:
-            with sessions.begin() as session:
+            with sessions() as session:  # like a request's: the demo computes before it writes, and is committed here as a whole
                 ensure_demo(session, settings)
+                session.commit()
         app.state.settings = settings
         app.state.sessions = sessions
-        app.state.routes = RouteService(sessions, settings.cache_size, settings.max_starts)
+        app.state.routes = RouteService(sessions, settings)
         stop = threading.Event()
         thread = None
         if with_worker:
@@ -51,19 +61,26 @@ def create_app(settings: Settings | None = None, run_worker: bool | None = None)
         try:
             yield
         finally:
+            log.info("shutting down")
             stop.set()
             if thread is not None:
-                thread.join(timeout=30)
+                thread.join(timeout=WORKER_STOP_SECONDS)
             engine.dispose()
+            log.info("shut down")
 
-    app = FastAPI(
+    # /docs and /redoc from Swagger UI and ReDoc files installed with the project (fastapi-offline), not a CDN.
+    app = FastAPIOffline(
+        static_url="/docs-assets",
         title="FlowRoute",
         version="1.0",
         description="Energy-efficient vessel routes through ocean currents, learned by reinforcement learning.",
         lifespan=lifespan,
     )
     errors.install(app)
-    app.add_middleware(BodySizeLimit, max_body_bytes=settings.max_body_bytes, max_upload_bytes=settings.max_upload_bytes)
+    app.add_middleware(BodyGuard, multipart_paths=MULTIPART_PATHS)
+    app.add_middleware(
+        BodySizeLimit, max_body_bytes=settings.max_body_bytes, max_upload_bytes=settings.max_upload_bytes, multipart_paths=MULTIPART_PATHS
+    )
     app.include_router(health.router)
     for router in (fields.router, jobs.router, batches.router):
         app.include_router(router, dependencies=[Depends(require_api_key)], responses=errors.ERROR_RESPONSES)

@@ -37,15 +37,24 @@ class Settings(BaseSettings):
     max_attempts: int = Field(default=3, ge=1, description="Claims of one job before it is failed.")
     progress_seconds: float = Field(default=1.0, gt=0, description="How often training progress reaches the job row.")
     cancel_wait_seconds: float = Field(default=3.0, ge=0, description="How long DELETE waits for a running job to stop.")
+    keep_alive_seconds: int = Field(
+        default=30, ge=1, description="How long `serve` keeps an idle HTTP connection open: longer than clients' pool expiry (httpx 5 s, aiohttp 15 s), so a client never reuses one the server is closing."
+    )
     max_episodes: int = Field(default=200_000, ge=1, description="Cap on a job's episodes.")
     max_batch_jobs: int = Field(default=200, ge=1, description="Cap on the jobs of one batch.")
-    max_starts: int = Field(default=1000, ge=1, description="Cap on starts per path query.")
+    max_starts: int = Field(default=1000, ge=1, description="Cap on starts per path query (`/paths`, `/plan`, `/evaluations`).")
     cache_size: int = Field(default=64, ge=1, description="Policies, worlds and planners kept in memory.")
-    max_grid_cells: int = Field(default=250_000, ge=4, description="Cap on a tabular state grid (hyperparameters grid_x * grid_y).")
-    max_polygon_vertices: int = Field(default=256, ge=3, description="Cap on the vertices of one obstacle polygon.")
+    route_cache_bytes: int = Field(default=256 * 1024 * 1024, ge=1024 * 1024, description="Memory for finished routes kept in the route cache (bytes, estimated).")
+    max_plan_work: int = Field(
+        default=200_000_000, ge=1000, description="Cap on a planner build, estimated before it starts: lattice nodes x edges per node x collision samples per edge (a fine `vessel.step_length` is refused naming it)."
+    )
+    max_route_points: int = Field(default=250_000, ge=100, description="Cap on one route answer, starts x `max_steps` (refused naming `max_steps`).")
+    max_field_samples: int = Field(default=4_000_000, ge=1000, description="Cap on the samples a field's bounds need (the speed scan takes 400 along the shorter side): refuses elongated bounds.")
+    max_grid_cells: int = Field(default=250_000, ge=4, description="Cap on a tabular state grid `grid_x * grid_y` (the Q-table holds 16 values a cell).")
+    max_polygon_vertices: int = Field(default=256, ge=3, description="Cap on the vertices of one obstacle polygon (validation is quadratic in them).")
     max_obstacle_vertices: int = Field(default=2048, ge=3, description="Cap on the vertices of all obstacles of one request.")
-    max_body_bytes: int = Field(default=2 * 1024 * 1024, ge=1024, description="Cap on a request body (JSON).")
-    max_upload_bytes: int = Field(default=64 * 1024 * 1024, ge=1024, description="Cap on a multipart upload (a NetCDF file).")
+    max_body_bytes: int = Field(default=2 * 1024 * 1024, ge=1024, description="Cap on a JSON request body (checked on `Content-Length`, and counted when chunked).")
+    max_upload_bytes: int = Field(default=64 * 1024 * 1024, ge=1024, description="Cap on a multipart upload (a NetCDF file); `loc` is `[\"body\", \"file\"]`.")
     cache_dir: Path = Field(default=Path("./data/cache"), description="Where CMEMS snapshots are cached as NetCDF (under cmems/).")
     cmems_username: str | None = Field(default=None, description="CMEMS username; unset = the toolbox's COPERNICUSMARINE_SERVICE_USERNAME.")
     cmems_password: SecretStr | None = Field(default=None, description="CMEMS password; unset = COPERNICUSMARINE_SERVICE_PASSWORD.")
@@ -53,10 +62,14 @@ class Settings(BaseSettings):
     cmems_deadline_seconds: float = Field(default=120.0, gt=0, description="A CMEMS fetch that takes longer is abandoned (504).")
     max_field_cells: int = Field(default=250_000, ge=4, description="Cap on the native grid nodes of a gridded field (CMEMS or upload).")
     api_keys: str = Field(default="", description="Comma-separated API keys; when set, every POST/DELETE needs one as X-API-Key.")
+    viewer_api_key: SecretStr | None = Field(
+        default=None,
+        description="The embedded viewer's own API key (accepted like FLOWROUTE_API_KEYS); unset with keys set = one generated per `serve` process.",
+    )
     viewer: bool = Field(default=True, description="`flowroute serve` also starts the map viewer.")
     viewer_port: int = Field(default=8080, ge=1, le=65535, description="Port of the viewer started by `flowroute serve`.")
     demo_field: bool = Field(default=True, description="Create the paper's Exp 1 field on start-up.")
-    demo_job: bool = Field(default=True, description="Queue a Q-learning job on the demo field when it is first created.")
+    demo_job: bool = Field(default=True, description="Queue a Q-learning job on the demo field when it has none (its first start).")
 
     @field_validator("database_url")
     @classmethod
@@ -72,8 +85,11 @@ class Settings(BaseSettings):
 
     @property
     def api_key_set(self) -> frozenset[str]:
-        """The configured API keys; empty = writes are open (the embedded default)."""
-        return frozenset(key.strip() for key in self.api_keys.split(",") if key.strip())
+        """The configured API keys and the viewer's; empty = writes are open (the embedded default)."""
+        keys = {key.strip() for key in self.api_keys.split(",") if key.strip()}
+        if keys and self.viewer_api_key is not None:
+            keys.add(self.viewer_api_key.get_secret_value())
+        return frozenset(keys)
 
 
 @lru_cache

@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     flow = world.flow
     if not isinstance(flow, GriddedField) or flow.geo is None:
         raise SystemExit(f"bench_exp5: {SCENARIO.name} must name a geographic NetCDF field")
-    ny, nx = flow.u.shape
+    ny, nx = flow.land_mask.shape
     starts_ll = xy_to_lonlat(flow.geo, scenario.starts)
     goal_ll = xy_to_lonlat(flow.geo, np.asarray([scenario.goal]))[0]
 

@@ -1,6 +1,7 @@
 # FlowRoute on one Docker host: PostgreSQL, a Ray head, migrations as an explicit one-shot
 # step, the API, N training workers (each a Ray node) and the viewer.
 #
+#   export RAY_AUTH_TOKEN=$(openssl rand -hex 32)   # one secret for every Ray node
 #   docker compose -f docker/compose.yaml up -d --build --scale worker=3
 #   docker compose -f docker/compose.yaml --profile gpu up -d worker-gpu     # NVIDIA hosts
 #
@@ -18,6 +19,10 @@ x-flowroute: &flowroute-env
   FLOWROUTE_MAX_ATTEMPTS: ${FLOWROUTE_MAX_ATTEMPTS:-3}
   FLOWROUTE_STALE_SECONDS: ${FLOWROUTE_STALE_SECONDS:-30}
 
+# Ray 2.61 authenticates every node with one shared token (`ray start` refuses to run without
+# it): the head and every worker get RAY_AUTH_TOKEN, which must be set (openssl rand -hex 32).
+x-ray-token: &ray-token ${RAY_AUTH_TOKEN:?set RAY_AUTH_TOKEN to one secret for the Ray head and every worker, e.g. openssl rand -hex 32}
+
 x-worker: &worker
   image: flowroute-worker:${FLOWROUTE_TAG:-latest}
   command: ["flowroute", "worker"]
@@ -25,6 +30,7 @@ x-worker: &worker
     <<: *flowroute-env
     RAY_HEAD: ray-head:6379
     RAY_ADDRESS: auto
+    RAY_AUTH_TOKEN: *ray-token
     RAY_NODE_CPUS: ${WORKER_CPUS:-2}
     FLOWROUTE_WORKER_SLOTS: ${WORKER_SLOTS:-2}
   shm_size: 1gb
@@ -60,6 +66,8 @@ services:
       dockerfile: docker/Dockerfile.worker
     # No CPUs on the head: training runs on the worker nodes, so --scale worker=N adds capacity.
     command: ["ray", "start", "--head", "--port=6379", "--num-cpus=0", "--include-dashboard=false", "--disable-usage-stats", "--block"]
+    environment:
+      RAY_AUTH_TOKEN: *ray-token
     shm_size: 1gb
     healthcheck:
       test: ["CMD", "ray", "health-check", "--address", "127.0.0.1:6379"]
@@ -126,6 +134,7 @@ services:
       <<: *flowroute-env
       RAY_HEAD: ray-head:6379
       RAY_ADDRESS: auto
+      RAY_AUTH_TOKEN: *ray-token
       RAY_NODE_CPUS: ${WORKER_CPUS:-2}
       RAY_NODE_GPUS: ${WORKER_GPUS:-1}
       FLOWROUTE_WORKER_SLOTS: ${WORKER_SLOTS:-2}

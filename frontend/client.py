@@ -51,8 +51,11 @@ def _error_message(response: httpx.Response) -> str:
 class FlowRouteClient:
     """Typed calls for the endpoints the viewer uses; one pooled connection per process."""
 
-    def __init__(self, base_url: str, *, timeout: float = 60.0, transport: httpx.BaseTransport | None = None) -> None:
-        self._http = httpx.Client(base_url=base_url.rstrip("/"), timeout=timeout, transport=transport)
+    def __init__(
+        self, base_url: str, *, timeout: float = 60.0, transport: httpx.BaseTransport | None = None, api_key: str | None = None
+    ) -> None:
+        headers = {"X-API-Key": api_key} if api_key else {}  # the viewer's own key (FLOWROUTE_VIEWER_API_KEY)
+        self._http = httpx.Client(base_url=base_url.rstrip("/"), timeout=timeout, transport=transport, headers=headers)
 
     def close(self) -> None:
         self._http.close()
@@ -74,8 +77,12 @@ class FlowRouteClient:
         body: JSON = self._request("GET", f"/v1/fields/{field_id}")
         return body
 
-    def grid(self, field_id: str, nx: int, ny: int) -> FieldGrid:
-        return FieldGrid.from_json(self._request("GET", f"/v1/fields/{field_id}/grid", params={"nx": nx, "ny": ny}))
+    def grid(self, field_id: str, nx: int, ny: int, time: str | float | None = None) -> FieldGrid:
+        """The flow on an ``ny x nx`` lattice at ``time`` (ISO-8601 or s; default: the field's first time)."""
+        params: dict[str, str | int | float] = {"nx": nx, "ny": ny}
+        if time is not None:
+            params["time"] = time
+        return FieldGrid.from_json(self._request("GET", f"/v1/fields/{field_id}/grid", params=params))
 
     def jobs(self, *, field_id: str | None = None, status: str | None = None, batch_id: str | None = None) -> list[JSON]:
         params = {k: v for k, v in {"field_id": field_id, "status": status, "batch_id": batch_id}.items() if v is not None}
@@ -90,9 +97,13 @@ class FlowRouteClient:
         body: JSON = self._request("GET", f"/v1/batches/{batch_id}")
         return body
 
-    def paths(self, job_id: str, starts: Sequence[Sequence[float]]) -> list[JSON]:
-        """The trained policy's routes from ``starts`` (m); each carries effort, time, distance, points."""
-        body = self._request("POST", f"/v1/jobs/{job_id}/paths", json={"starts": [list(map(float, s)) for s in starts]})
+    def paths(self, job_id: str, starts: Sequence[Sequence[float]], departure: str | float | None = None) -> list[JSON]:
+        """The trained policy's routes from ``starts`` (m) leaving at ``departure`` (default: the field's first
+        time); each carries effort, time, departure, arrival, distance, points."""
+        payload: JSON = {"starts": [list(map(float, s)) for s in starts]}
+        if departure is not None:
+            payload["departure"] = departure
+        body = self._request("POST", f"/v1/jobs/{job_id}/paths", json=payload)
         paths: list[JSON] = body["paths"]
         return paths
 
@@ -103,10 +114,13 @@ class FlowRouteClient:
         obstacles: Sequence[Any],
         starts: Sequence[Sequence[float]],
         vessel: Mapping[str, Any] | None = None,
+        departure: str | float | None = None,
     ) -> list[JSON]:
-        """The full-knowledge planner's reference routes for the same goal, obstacles and vessel as a job."""
+        """The full-knowledge planner's reference routes for the same goal, obstacles, vessel and departure as a job's."""
         payload: JSON = {"goal": list(goal), "obstacles": list(obstacles), "starts": [list(map(float, s)) for s in starts]}
         if vessel:
             payload["vessel"] = dict(vessel)
+        if departure is not None:
+            payload["departure"] = departure
         paths: list[JSON] = self._request("POST", f"/v1/fields/{field_id}/plan", json=payload)["paths"]
         return paths

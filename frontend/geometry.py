@@ -18,9 +18,6 @@ import numpy as np
 from matplotlib import colormaps
 from numpy.typing import NDArray
 
-from app.domain.fields.gridded import GriddedField
-from app.domain.fields.projection import GeoFrame
-
 FloatArray = NDArray[np.float64]
 ColorArray = NDArray[np.uint8]
 Mesh = tuple[NDArray[np.float32], NDArray[np.uint32]]
@@ -33,6 +30,9 @@ LAND_RGB = (150, 126, 92)
 OBSTACLE_RGB = (120, 120, 130)
 ARROW_RGB = (20, 20, 20)
 PLANNER_RGB = (255, 255, 255)
+VESSEL_RIM_RGB = (10, 10, 10)
+EFFORT_UNIT = "m²/s"
+"""Effort is the time integral of the squared through-water speed (SPEC 1 with kappa = 1, beta = 2)."""
 COLORMAP = "viridis"
 
 
@@ -77,11 +77,20 @@ class MapFrame:
 
 @dataclass(frozen=True)
 class FieldGrid:
-    """The API's ``/grid`` answer: a gridded flow (NaN = land) plus the field's ``V_fm`` (m/s)."""
+    """The API's ``/grid`` answer: u, v (ny, nx) m/s on the lattice ``x`` (nx,), ``y`` (ny,) m, NaN on land,
+    the field's ``V_fm`` (m/s), and on geographic fields the lattice's ``lon`` (nx,) and ``lat`` (ny,) degrees.
 
-    flow: GriddedField
+    The viewer draws from these samples alone (nearest node), so it needs none of the service's field code.
+    """
+
+    x: FloatArray
+    y: FloatArray
+    u: FloatArray
+    v: FloatArray
     v_fm: float
     bounds: Mapping[str, float]
+    lon: FloatArray | None = None
+    lat: FloatArray | None = None
 
     @classmethod
     def from_json(cls, body: Mapping[str, Any]) -> FieldGrid:
@@ -91,13 +100,69 @@ class FieldGrid:
         v = np.array([[np.nan if c is None else c for c in row] for row in body["v"]], dtype=np.float64)
         u[land] = np.nan
         v[land] = np.nan
-        flow = GriddedField(np.asarray(body["x"], dtype=np.float64), np.asarray(body["y"], dtype=np.float64), u, v)
-        return cls(flow=flow, v_fm=float(body["v_fm"]), bounds=dict(body["bounds"]))
+        lon, lat = body.get("lon"), body.get("lat")
+        return cls(
+            x=np.asarray(body["x"], dtype=np.float64),
+            y=np.asarray(body["y"], dtype=np.float64),
+            u=u,
+            v=v,
+            v_fm=float(body["v_fm"]),
+            bounds=dict(body["bounds"]),
+            lon=None if lon is None else np.asarray(lon, dtype=np.float64),
+            lat=None if lat is None else np.asarray(lat, dtype=np.float64),
+        )
+
+    @property
+    def land_mask(self) -> NDArray[np.bool_]:
+        """(ny, nx) True on land."""
+        return np.isnan(self.u)
 
     @property
     def speed(self) -> FloatArray:
         """(ny, nx) m/s, NaN on land."""
-        return np.hypot(self.flow.u, self.flow.v)
+        return np.hypot(self.u, self.v)
+
+    def _nearest(self, points: Any) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        i = np.clip(np.searchsorted(self.x, p[:, 0]), 1, self.x.size - 1)
+        j = np.clip(np.searchsorted(self.y, p[:, 1]), 1, self.y.size - 1)
+        i -= p[:, 0] - self.x[i - 1] < self.x[i] - p[:, 0]
+        j -= p[:, 1] - self.y[j - 1] < self.y[j] - p[:, 1]
+        return j, i
+
+    def sample(self, points: Any) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """(n, 2) u, v m/s at the nearest lattice node of each point (n, 2) m, and whether that node is land."""
+        j, i = self._nearest(points)
+        return np.column_stack([self.u[j, i], self.v[j, i]]), self.land_mask[j, i]
+
+    @property
+    def geographic(self) -> bool:
+        return self.lon is not None and self.lat is not None
+
+    def to_lonlat(self, points: Any) -> FloatArray:
+        """(n, 2) m -> (n, 2) degrees, linear along each axis like the API's equirectangular frame."""
+        assert self.lon is not None and self.lat is not None, "not a geographic field"
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        return np.column_stack([_linear(p[:, 0], self.x, self.lon), _linear(p[:, 1], self.y, self.lat)])
+
+    def lon_to_x(self, lon: float) -> float:
+        assert self.lon is not None
+        return float(_linear(np.array([lon]), self.lon, self.x)[0])
+
+    def lat_to_y(self, lat: float) -> float:
+        assert self.lat is not None
+        return float(_linear(np.array([lat]), self.lat, self.y)[0])
+
+
+def _linear(values: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """``b`` as a function of increasing ``a``, linear between the samples and extrapolated from the end ones: the
+    API samples the frame's lon (linear in x) and lat (not quite linear in y: the frame is conformal) per axis."""
+    v = np.asarray(values, dtype=np.float64)
+    out = np.asarray(np.interp(v, a, b), dtype=np.float64)
+    lo, hi = v < a[0], v > a[-1]
+    out[lo] = b[0] + (v[lo] - a[0]) * (b[1] - b[0]) / (a[1] - a[0])
+    out[hi] = b[-1] + (v[hi] - a[-1]) * (b[-1] - b[-2]) / (a[-1] - a[-2])
+    return out
 
 
 def grid_request_shape(bounds: Mapping[str, float], longer_side_cells: int = 240) -> tuple[int, int]:
@@ -193,9 +258,9 @@ def arrow_segments(
     ys = frame.y_min + np.arange(spacing / 2, h, spacing)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.column_stack([gx.ravel(), gy.ravel()])
-    vel = grid.flow.velocity(pts)
+    vel, land = grid.sample(pts)
     speed = np.hypot(vel[:, 0], vel[:, 1])
-    keep = (~grid.flow.is_land(pts)) & (speed > 1e-12)
+    keep = ~land & np.isfinite(speed) & (speed > 1e-12)
     pts, vel, speed = pts[keep], vel[keep], speed[keep]
     length = 0.9 * spacing * speed / (grid.v_fm or float(speed.max(initial=1.0)))
     unit = vel / speed[:, None] if speed.size else vel
@@ -318,10 +383,10 @@ def land_mesh(grid: FieldGrid, frame: MapFrame, height: float = 0.0, z0: float =
     Each row's runs of land cells become one quad, so a CMEMS coastline costs hundreds of
     triangles rather than one pair per cell; in 3-D, walls rise where land meets water.
     """
-    land = grid.flow.land_mask
+    land = grid.land_mask
     if not land.any():
         return merge_meshes([])
-    xs, ys = grid.flow.x, grid.flow.y
+    xs, ys = grid.x, grid.y
     xe = np.concatenate([[xs[0]], (xs[:-1] + xs[1:]) / 2, [xs[-1]]])
     ye = np.concatenate([[ys[0]], (ys[:-1] + ys[1:]) / 2, [ys[-1]]])
     sx = frame.to_scene(np.column_stack([xe, np.full_like(xe, frame.y_min)]))[:, 0]
@@ -351,46 +416,24 @@ def land_mesh(grid: FieldGrid, frame: MapFrame, height: float = 0.0, z0: float =
 
 ROUTE_PALETTE: dict[tuple[str, str], tuple[int, int, int]] = {
     ("qlearning", "energy"): (230, 57, 70),
-    ("qlearning", "lan"): (255, 158, 170),
+    ("qlearning", "lan"): (255, 105, 180),
     ("sarsa", "energy"): (255, 140, 0),
-    ("sarsa", "lan"): (255, 205, 120),
+    ("sarsa", "lan"): (150, 75, 20),
     ("dqn", "energy"): (0, 150, 255),
-    ("dqn", "lan"): (140, 205, 255),
+    ("dqn", "lan"): (0, 235, 235),
     ("dueling_dqn", "energy"): (200, 60, 220),
-    ("dueling_dqn", "lan"): (230, 160, 240),
+    ("dueling_dqn", "lan"): (120, 90, 255),
     ("planner", ""): PLANNER_RGB,
 }
 
 
 def route_color(algorithm: str, reward: str = "") -> tuple[int, int, int]:
-    """One colour per (algorithm, reward): strong for the energy reward, pale for the baseline."""
+    """One colour per (algorithm, reward); each baseline (lan) colour is its own hue, not a pale copy of the energy one."""
     key = (algorithm, "" if algorithm == "planner" else reward)
     if key in ROUTE_PALETTE:
         return ROUTE_PALETTE[key]
     h = sum(ord(c) * (i + 1) for i, c in enumerate(f"{algorithm}/{reward}"))  # stable, unlike hash()
     return tuple(int(c) for c in colormap_rgb((h % 97) / 96.0, "hsv").ravel())  # type: ignore[return-value]
-
-
-def cumulative_effort(points_m: Any, flow: GriddedField, speed: float, samples: int = 8) -> FloatArray:
-    """Effort spent up to each route point (n,), ``kappa = 1, beta = 2`` (SPEC 1), on the drawn grid.
-
-    Each segment is flown at ground speed ``speed``; the thrust is ``v_net - v_f`` sampled by
-    the midpoint rule. The grid is the viewer's interpolation of the field, so the total is
-    close to, not exactly, the API's effort; the 3-D view uses it for the shape of the climb.
-    """
-    p = np.atleast_2d(np.asarray(points_m, dtype=np.float64))
-    if len(p) < 2:
-        return np.zeros(len(p))
-    d = np.diff(p, axis=0)
-    length = np.hypot(d[:, 0], d[:, 1])
-    dt = length / speed
-    direction = d / np.where(length > 0, length, 1.0)[:, None]
-    t = (np.arange(samples) + 0.5) / samples
-    mids = p[:-1, None, :] + t[None, :, None] * d[:, None, :]
-    vf = flow.velocity(mids.reshape(-1, 2)).reshape(mids.shape)
-    still = speed * direction[:, None, :] - vf
-    step = np.mean(np.sum(still**2, axis=-1), axis=1) * dt
-    return np.concatenate([[0.0], np.cumsum(step)])
 
 
 def route_segments(points_scene: Any, heights: Any = None, z: float = 0.1) -> NDArray[np.float32]:
@@ -408,24 +451,39 @@ def _hemisphere(value: float, pos: str, neg: str) -> str:
     return f"{abs(value):g}°{pos if value >= 0 else neg}"
 
 
-def axis_labels(bounds: Mapping[str, float], geo: Mapping[str, float] | None, target: int = 5) -> list[tuple[tuple[float, float], str]]:
-    """Tick labels along the south and west edges: ((x, y) m, text), in lon/lat for geographic fields."""
+def axis_labels(bounds: Mapping[str, float], grid: FieldGrid | None = None, target: int = 5) -> list[tuple[tuple[float, float], str]]:
+    """Tick labels along the south and west edges: ((x, y) m, text), in lon/lat when ``grid`` is geographic."""
     frame = MapFrame.from_bounds(bounds)
     x0, x1, y0, y1 = frame.x_min, frame.x_min + frame.width, frame.y_min, frame.y_min + frame.height
     labels: list[tuple[tuple[float, float], str]] = []
-    if geo is None:
-        labels += [((x, y0), f"{x:g} m") for x in nice_ticks(x0, x1, target)]
-        labels += [((x0, y), f"{y:g} m") for y in nice_ticks(y0, y1, target) if y != y0]  # the corner has its x label
+    if grid is None or not grid.geographic:
+        labels += [((x, y0), format_metres(x)) for x in nice_ticks(x0, x1, target)]
+        labels += [((x0, y), format_metres(y)) for y in nice_ticks(y0, y1, target) if y != y0]  # the corner has its x label
         return labels
-    g = GeoFrame(float(geo["lon0"]), float(geo["lat0"]))
-    (lon_lo, lat_lo), (lon_hi, lat_hi) = g.to_lonlat(np.array([[x0, y0], [x1, y1]]))
-    for lon in nice_ticks(float(lon_lo), float(lon_hi), target):
-        x = float(g.to_xy(np.array([[lon, g.lat0]]))[0, 0])
-        labels.append(((x, y0), _hemisphere(lon, "E", "W")))
-    for lat in nice_ticks(float(lat_lo), float(lat_hi), target):
-        y = float(g.to_xy(np.array([[g.lon0, lat]]))[0, 1])
-        labels.append(((x0, y), _hemisphere(lat, "N", "S")))
+    (lon_lo, lat_lo), (lon_hi, lat_hi) = grid.to_lonlat([[x0, y0], [x1, y1]])
+    labels += [((grid.lon_to_x(lon), y0), _hemisphere(lon, "E", "W")) for lon in nice_ticks(float(lon_lo), float(lon_hi), target)]
+    labels += [((x0, grid.lat_to_y(lat)), _hemisphere(lat, "N", "S")) for lat in nice_ticks(float(lat_lo), float(lat_hi), target)]
     return labels
+
+
+def format_metres(value: float) -> str:
+    """A coordinate in metres with sensible digits: ``50 m``, ``12.5 m``, ``165.7 km``."""
+    if abs(value) >= 10_000:
+        return f"{value / 1000:.5g} km"
+    return f"{value:.4g} m" if abs(value) < 1000 else f"{value:.0f} m"
+
+
+def format_lonlat(lon: float, lat: float) -> str:
+    """``12.3456°E, 45.6789°N``: four decimals are about 10 m."""
+    return f"{abs(lon):.4f}°{'E' if lon >= 0 else 'W'}, {abs(lat):.4f}°{'N' if lat >= 0 else 'S'}"
+
+
+def format_point(point: Sequence[float], grid: FieldGrid | None = None) -> str:
+    """A map point (m) as the user of its field reads it: lon/lat on geographic fields, else metres."""
+    if grid is not None and grid.geographic:
+        ((lon, lat),) = grid.to_lonlat([point])
+        return format_lonlat(float(lon), float(lat))
+    return f"{format_metres(float(point[0]))}, {format_metres(float(point[1]))}"
 
 
 def format_quantity(value: float, unit: str) -> str:
@@ -445,7 +503,11 @@ class RouteRow:
     """One line of the route table."""
 
     label: str
-    start: tuple[float, float]
+    start: str
+    """As the user reads it: lon/lat on geographic fields, else metres (``format_point``)."""
+    departure: str
+    arrival: str
+    """In the field's units: UTC date and time on geographic fields, else seconds (``timeline.time_text``)."""
     effort: float
     time: float
     distance: float
@@ -454,21 +516,70 @@ class RouteRow:
     effort_ratio: float | None
 
 
-def route_table_markdown(rows: Sequence[RouteRow], start_label: str = "start (m)") -> str:
-    """The route table as GitHub markdown (viser's markdown renders tables)."""
+ROUTE_COLUMNS = (
+    ("route", "algorithm·reward and seed of the job, or the planner's reference route"),
+    ("start", "where the route starts: lon, lat on geographic fields, else m"),
+    ("dep.", "departure: UTC month-day hour:minute on geographic fields (the year in the cell's tooltip), else s"),
+    ("arr.", "arrival (departure + travel time): UTC month-day hour:minute on geographic fields, else s"),
+    (f"effort ({EFFORT_UNIT})", "the time integral of the squared through-water speed (SPEC 1, kappa = 1, beta = 2)"),
+    ("time", "travel time (s, min, h or d)"),
+    ("dist.", "distance sailed (m or km), blocked steps excluded"),
+    ("steps", "vessel steps (learned routes) or lattice legs (planner)"),
+    ("reached", "whether the route came within the goal radius"),
+    ("effort ratio", "effort / the planner's effort from the same start; – if it did not arrive"),
+)
+"""The route table's headers, short so all ten columns fit the docked panel, each with a tooltip."""
+
+
+def format_effort(value: float) -> str:
+    """Four significant digits, whole numbers from 10^4 to 10^7 (geographic voyages: ``123456``, not ``1.235e+05``)."""
+    return f"{value:.0f}" if 1e4 <= abs(value) < 1e7 else f"{value:.4g}"
+
+
+def _time_cell(text: str, style: str) -> str:
+    """A departure or arrival cell: a UTC ``2024-03-01 00:00`` as ``03-01 00:00`` on two lines if need be (the year
+    and the zone in its tooltip), seconds (``2.5 min``) as they are."""
+    if len(text) == 16 and text[4] == "-" and text[10] == " ":
+        day, clock = text[5:10], text[11:]
+        nowrap = '<span style="white-space:nowrap">'
+        return f'<td title="{html.escape(text)} UTC" style="{style}">{nowrap}{day}</span> {nowrap}{clock}</span></td>'
+    return f'<td style="{style}">{html.escape(text)}</td>'
+
+
+def route_table_html(rows: Sequence[RouteRow], start_label: str = "start") -> str:
+    """The route table, small type and tight cells so all ten columns fit the docked panel in a 1600 px
+    window even with lon/lat starts, dates and 6-digit efforts (markdown tables kept the panel's large type):
+    labels, starts and times may wrap at their spaces, headers are short with their meaning in tooltips."""
     if not rows:
-        return "_No routes yet: click on the map to ask for one._"
+        return '<p style="padding:0 0.75em;font-size:0.85em"><i>No routes yet: click on the map to ask for one.</i></p>'
+    wrap = "padding:1px 2px;text-align:right"
+    cell = wrap + ";white-space:nowrap"
+    head = [(start_label if name == "start" else name, tip) for name, tip in ROUTE_COLUMNS]
     out = [
-        f"| route | {start_label} | effort | time | distance | steps | reached | effort ratio |",
-        "|---|---|---|---|---|---|---|---|",
+        '<table style="font-size:0.66em;border-collapse:collapse;margin:0 0.25em;line-height:1.25">',
+        "<tr>"
+        + "".join(f'<th title="{html.escape(tip)}" style="padding:1px 2px;vertical-align:bottom">{html.escape(h)}</th>' for h, tip in head)
+        + "</tr>",
     ]
     for r in rows:
         ratio = "–" if r.effort_ratio is None or not math.isfinite(r.effort_ratio) else f"{r.effort_ratio:.3f}"
+        rest = [
+            format_effort(r.effort),
+            format_quantity(r.time, "s"),
+            format_quantity(r.distance, "m"),
+            str(r.steps),
+            "yes" if r.reached else "no",
+            ratio,
+        ]
         out.append(
-            f"| {r.label} | {r.start[0]:.4g}, {r.start[1]:.4g} | {r.effort:.4g} | {format_quantity(r.time, 's')} | "
-            f"{format_quantity(r.distance, 'm')} | {r.steps} | {'yes' if r.reached else 'no'} | {ratio} |"
+            "<tr>"
+            + "".join(f'<td style="{wrap}">{html.escape(v)}</td>' for v in (r.label, r.start))
+            + _time_cell(r.departure, wrap)
+            + _time_cell(r.arrival, wrap)
+            + "".join(f'<td style="{cell}">{html.escape(v)}</td>' for v in rest)
+            + "</tr>"
         )
-    return "\n".join(out)
+    return "".join(out) + "</table>"
 
 
 def legend_html(entries: Sequence[tuple[str, tuple[int, int, int]]]) -> str:
@@ -481,8 +592,21 @@ def legend_html(entries: Sequence[tuple[str, tuple[int, int, int]]]) -> str:
     return f'<div style="padding:0 0.75em;font-size:0.85em">{lines}</div>'
 
 
+def shared_episode_axis(episodes: Sequence[Sequence[float]], points: int = 300) -> FloatArray:
+    """One x for every curve of a chart (uPlot needs one): the episodes that all of them cover.
+
+    A NaN anywhere in a series breaks uPlot's y range (the chart draws only its x axis), so the
+    axis starts at the latest first episode and ends at the earliest last one.
+    """
+    spans = [(float(e[0]), float(e[-1])) for e in episodes if len(e)]
+    if not spans:
+        return np.zeros(1)
+    first, last = max(s[0] for s in spans), min(s[1] for s in spans)
+    return np.linspace(first, last, points) if last > first else np.array([first])
+
+
 def resample_curve(episodes: Any, values: Any, grid: FloatArray) -> FloatArray:
-    """A learning curve on a shared episode axis (uPlot needs one x for all series); NaN past its end."""
+    """A learning curve on a shared episode axis (see ``shared_episode_axis``); NaN outside its own range."""
     e = np.asarray(episodes, dtype=np.float64)
     y = np.asarray(values, dtype=np.float64)
     if e.size == 0:

@@ -1,7 +1,15 @@
-"""Shared fixtures: small worlds with known answers, and the paper's scenarios."""
+"""Shared fixtures: small worlds with known answers, and the paper's scenarios; how the suite
+runs in parallel (pytest-xdist, see ``pytest_collection_modifyitems`` and ``alone``)."""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import os
+import secrets
+import shutil
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +21,68 @@ from app.domain.navigation.world import World
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
+
+# Ray 2.61 turns token authentication on by default and `ray start --head` refuses to start
+# without a token: one token for every Ray head, server and worker this test session starts.
+os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))
+
+LOCKS = "FLOWROUTE_TEST_LOCKS"
+"""The folder of this run's ``alone`` locks, made by the xdist controller for its workers."""
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if config.getoption("numprocesses", None) and not hasattr(config, "workerinput"):
+        os.environ[LOCKS] = tempfile.mkdtemp(prefix="flowroute-pytest-")  # the workers start after this
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if not hasattr(config, "workerinput") and LOCKS in os.environ:
+        shutil.rmtree(os.environ.pop(LOCKS), ignore_errors=True)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The xdist groups (``--dist loadgroup``), so that each expensive session or module fixture
+    starts on one worker only: the tests on the long-lived server of one backend (``service``)
+    share a worker, and so do those on the private PostgreSQL and Ray of tests/production; every
+    other module runs whole on one worker (its module-scoped servers, the browser); a module marked
+    ``spread`` (each test starts its own servers and workers) is shared out test by test."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is not None:
+            continue
+        callspec = getattr(item, "callspec", None)
+        if callspec is not None and "service" in callspec.params:
+            item.add_marker(pytest.mark.xdist_group(f"service-{callspec.params['service']}"))
+        elif {"postgres", "ray_cluster"} & set(item.fixturenames):
+            item.add_marker(pytest.mark.xdist_group("cluster"))
+        elif item.get_closest_marker("spread") is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+
+
+@contextlib.contextmanager
+def _flock(path: Path, mode: int) -> Iterator[None]:
+    with path.open("a") as f:
+        fcntl.flock(f, mode)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    """Under xdist, a test marked ``alone`` waits for the other workers' current tests and holds
+    them off until it is done: its set-up, call and tear-down share the machine with nothing but
+    idle servers. Outermost (before pytest-timeout's timer starts), so the wait is not timed."""
+    folder = os.environ.get(LOCKS)
+    if folder is None or not hasattr(item.config, "workerinput"):
+        yield
+        return
+    mode = fcntl.LOCK_EX if item.get_closest_marker("alone") else fcntl.LOCK_SH
+    held = contextlib.ExitStack()
+    with _flock(Path(folder) / "turnstile", fcntl.LOCK_EX):  # no test slips in while an ``alone`` one waits
+        held.enter_context(_flock(Path(folder) / "room", mode))
+    with held:
+        yield
 
 
 DEFAULT_BOUNDS = Bounds(0, 40, 0, 30)

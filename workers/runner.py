@@ -8,8 +8,11 @@ dead one's jobs (stale heartbeat) and put them back in the queue.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import re
+import signal
 import socket
 import threading
 import time
@@ -22,10 +25,10 @@ from ray.exceptions import RayError, TaskCancelledError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.domain.algorithms.training import Algorithm
-from app.domain.errors import Cancelled, FlowRouteError
+from app.domain.errors import Cancelled, FlowRouteError, Interrupted
 from app.services.training import TrainingOutcome, training_spec
 from app.settings import Settings
-from app.storage import queue
+from app.storage import checkpoints, queue
 from app.storage.blobs import put_blob
 from app.storage.models import JobRecord, JobStatus
 from workers.tasks import ProgressBoard, train_remote
@@ -33,6 +36,70 @@ from workers.tasks import ProgressBoard, train_remote
 log = logging.getLogger("flowroute.worker")
 
 LOCAL_RAY_OBJECT_STORE = 200 * 1024 * 1024
+MAX_ERROR_CHARS = 300
+RAY_STOP_SECONDS = 2.0
+"""How long shutdown waits for Ray: a local Ray's processes to end, or a cluster to cancel our tasks."""
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+_PATH = re.compile(r"(?:/[\w.\-]+){2,}")
+
+
+def _children() -> dict[int, list[int]]:
+    """Parent pid -> child pids, from /proc."""
+    tree: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        tree.setdefault(ppid, []).append(int(entry))
+    return tree
+
+
+def stop_descendants(timeout: float) -> None:
+    """SIGTERM every descendant of this process (a local Ray's GCS, raylet and workers), SIGKILL
+    what is left after ``timeout`` s, and reap our own children."""
+    tree, pending, found = _children(), [os.getpid()], []
+    while pending:
+        kids = tree.get(pending.pop(), [])
+        found += kids
+        pending += kids
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for pid in found:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, sig)
+        deadline = time.monotonic() + (timeout if sig == signal.SIGTERM else 1.0)
+        while time.monotonic() < deadline:
+            with contextlib.suppress(ChildProcessError):
+                while os.waitpid(-1, os.WNOHANG)[0] > 0:
+                    pass
+            if not any(os.path.exists(f"/proc/{pid}") and not _zombie(pid) for pid in found):
+                return
+            time.sleep(0.05)
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+def short_error(exc: BaseException) -> str:
+    """What a job's ``error`` says: the cause's type and first line, without Ray's traceback, ANSI
+    colours, pids or server paths (the full traceback goes to the server log only)."""
+    cause = getattr(exc, "cause", None) or exc  # a RayTaskError carries the task's own exception
+    if isinstance(cause, FlowRouteError):
+        text = str(cause)
+    else:
+        first = next((line for line in str(cause).splitlines() if line.strip()), "")
+        text = f"{type(cause).__name__}: {first}" if first else type(cause).__name__
+    text = _PATH.sub("<path>", _ANSI.sub("", text.splitlines()[0] if text else ""))
+    text = re.sub(r"\bpid=\d+|\bip=[\d.]+", "", text).strip()
+    return text[:MAX_ERROR_CHARS]
 
 
 @dataclass
@@ -50,10 +117,16 @@ def ensure_ray(settings: Settings) -> bool:
     if ray.is_initialized():
         return False
     common: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
+    # ray.init on the main thread replaces the SIGTERM/SIGINT handlers with ones that raise
+    # SystemExit anywhere in the loop: keep ours (they ask the worker to stop cleanly).
+    main = threading.current_thread() is threading.main_thread()
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)} if main else {}
     if settings.ray_address:
         ray.init(address=settings.ray_address, **common)
     else:
         ray.init(address="local", num_cpus=settings.ray_num_cpus, include_dashboard=False, object_store_memory=LOCAL_RAY_OBJECT_STORE, **common)
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
     return True
 
 
@@ -104,18 +177,39 @@ class Worker:
             self._shutdown()
 
     def _shutdown(self) -> None:
-        """Stop running tasks and give their jobs back to the queue (the attempt is not counted)."""
+        """Give running jobs back to the queue first (the attempt is not counted), then stop their
+        tasks and the local Ray, never waiting on Ray for long: on Ctrl-C or a group SIGTERM its
+        processes got the signal too and may already be gone."""
         with self._lock:
             running = list(self.running.values())
             self.running.clear()
-        for r in running:
-            ray.cancel(r.ref, force=True)
+        if self._board is not None:  # keep the checkpoints that arrived since the last progress push
+            try:
+                self._store_checkpoints({r.claim[0]: r for r in running})
+            except Exception:  # never let them stop the jobs' release
+                log.exception("worker %s: could not store the last checkpoints", self.id)
         with self.sessions.begin() as session:
             for r in running:
                 queue.release(session, self.id, r.claim)
             queue.forget_worker(session, self.id)
+        log.info("worker %s: released %d job(s) on shutdown", self.id, len(running))
+
         if self._started_ray:
-            ray.shutdown()
+            # Our local Ray: end its processes ourselves. ``ray.shutdown`` can hold the GIL for
+            # many seconds talking to processes the same group signal already stopped.
+            stop_descendants(RAY_STOP_SECONDS)
+            return
+
+        def cancel_tasks() -> None:  # on a cluster, stop our tasks there
+            for r in running:
+                try:
+                    ray.cancel(r.ref, force=True)
+                except Exception:
+                    log.debug("worker %s: cancel failed on shutdown", self.id, exc_info=True)
+
+        stopper = threading.Thread(target=cancel_tasks, name="flowroute-ray-cancel", daemon=True)
+        stopper.start()
+        stopper.join(RAY_STOP_SECONDS)
 
     # -- heartbeat -------------------------------------------------------------------------
 
@@ -183,15 +277,20 @@ class Worker:
         try:
             outcome: TrainingOutcome = ray.get(ref)
         except Cancelled as exc:
-            self._mark(claim, JobStatus.CANCELLED, error=str(exc))
+            self._mark(claim, JobStatus.CANCELLED, error=short_error(exc))
         except TaskCancelledError:
             return  # we cancelled it: the job was lost or we are shutting down
+        except Interrupted as exc:  # its process got SIGTERM after saving a checkpoint: the retry resumes
+            self._retry_or_fail(claim, str(exc))
         except FlowRouteError as exc:
-            self._mark(claim, JobStatus.FAILED, error=str(exc))
+            log.info("worker %s: job %s refused its input: %s", self.id, claim[0], short_error(exc))
+            self._mark(claim, JobStatus.FAILED, error=short_error(exc))
         except RayError as exc:
-            self._retry_or_fail(claim, f"{type(exc).__name__}: {exc}")
+            log.error("worker %s: job %s: Ray error", self.id, claim[0], exc_info=exc)
+            self._retry_or_fail(claim, short_error(exc))
         except Exception as exc:
-            self._mark(claim, JobStatus.FAILED, error=f"{type(exc).__name__}: {exc}")
+            log.error("worker %s: job %s failed", self.id, claim[0], exc_info=exc)
+            self._mark(claim, JobStatus.FAILED, error=short_error(exc))
         else:
             with self.sessions.begin() as session:
                 stored = queue.finish(
@@ -211,6 +310,8 @@ class Worker:
                 )
                 if not stored:
                     session.rollback()  # the job was taken away meanwhile: drop the blobs too
+                else:
+                    checkpoints.drop(session, claim[0])
 
     def _mark(self, claim: queue.Claim, status: JobStatus, **values: Any) -> None:
         with self.sessions.begin() as session:
@@ -240,6 +341,18 @@ class Worker:
                 run = self.running.get(job_id)
                 if run is not None:
                     queue.record_progress(session, self.id, run.claim, progress)
+        self._store_checkpoints(dict(self.running))
+
+    def _store_checkpoints(self, running: dict[str, Running]) -> None:
+        """Write the DQN checkpoints the board holds, fenced like progress (a lost job's are dropped)."""
+        taken: dict[str, bytes] = ray.get(self._board.take_checkpoints.remote())
+        for job_id, data in taken.items():
+            run = running.get(job_id)
+            if run is None:
+                continue
+            with self.sessions.begin() as session:
+                if job_id not in queue.heartbeat(session, self.id, [run.claim]):
+                    checkpoints.save(session, job_id, data)
 
     def _forward_cancels(self) -> None:
         pending = [job_id for job_id, r in self.running.items() if not r.cancel_sent]

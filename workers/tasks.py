@@ -25,10 +25,19 @@ class ProgressBoard:
     def __init__(self) -> None:
         self.latest: dict[str, dict[str, Any]] = {}
         self.stop: set[str] = set()
+        self.checkpoints: dict[str, bytes] = {}
 
     def report(self, job_id: str, progress: dict[str, Any]) -> bool:
         self.latest[job_id] = progress
         return job_id not in self.stop
+
+    def checkpoint(self, job_id: str, data: bytes) -> None:
+        """Keep a job's latest checkpoint until the worker stores it in the database."""
+        self.checkpoints[job_id] = data
+
+    def take_checkpoints(self) -> dict[str, bytes]:
+        taken, self.checkpoints = self.checkpoints, {}
+        return taken
 
     def cancel(self, job_id: str) -> None:
         self.stop.add(job_id)
@@ -41,6 +50,7 @@ class ProgressBoard:
     def forget(self, job_id: str) -> None:
         self.stop.discard(job_id)
         self.latest.pop(job_id, None)
+        self.checkpoints.pop(job_id, None)
 
 
 REPORT_EVERY_S = 0.25
@@ -58,7 +68,10 @@ def train_job(spec: TrainingSpec, board: Any, device: str) -> TrainingOutcome:
         last = now
         return bool(ray.get(board.report.remote(spec.job_id, asdict(progress))))
 
-    return execute(spec, callback, device)
+    def send_checkpoint(data: bytes) -> None:
+        ray.get(board.checkpoint.remote(spec.job_id, data))
+
+    return execute(spec, callback, device, send_checkpoint)
 
 
 train_remote = ray.remote(max_retries=0)(train_job)

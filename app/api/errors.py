@@ -120,11 +120,21 @@ def service_unavailable_response(_request: Request, exc: Exception) -> JSONRespo
     )
 
 
+def unstorable_response(request: Request, exc: Exception) -> JSONResponse:
+    """A value the database refuses (too long for its column, a character it cannot store): the
+    request's fault, so 422, never 500. The checks before storing name the field; this is the net."""
+    reason = type(getattr(exc, "orig", None) or exc).__name__
+    where = "query" if request.method in ("GET", "DELETE") else "body"
+    detail = [{"loc": [where], "msg": f"a value cannot be stored ({reason}): too long, or a character the database refuses", "type": "unstorable"}]
+    return JSONResponse(status_code=422, content={"detail": detail})
+
+
 def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, validation_response)
     app.add_exception_handler(InvalidInput, invalid_input_response)
     app.add_exception_handler(NotFound, not_found_response)
     app.add_exception_handler(Conflict, conflict_response)
     app.add_exception_handler(ServiceUnavailable, service_unavailable_response)
+    app.add_exception_handler(sa_exc.DataError, unstorable_response)
     for lost in (sa_exc.OperationalError, sa_exc.InterfaceError, sa_exc.TimeoutError):
         app.add_exception_handler(lost, database_unavailable_response)

@@ -8,6 +8,7 @@ JSON ``{"paths": [...]}``. GPX on a metric field is a 422 naming ``format``.
 from __future__ import annotations
 
 import json
+import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -17,6 +18,7 @@ from fastapi.exceptions import RequestValidationError
 from app.domain.errors import InvalidInput
 from app.domain.export import MEDIA_TYPES, RouteFormat, render_routes
 from app.domain.navigation.paths import PathResult
+from app.schemas.paths import UNITS
 
 FormatQuery = Annotated[
     Literal["json", "geojson", "gpx"] | None,
@@ -74,14 +76,41 @@ def _path_result(path: dict[str, Any]) -> PathResult:
     )
 
 
-def route_document(paths: list[dict[str, Any]], fmt: RouteFormat, algorithm: str) -> Response:
-    """The JSON answer, or the GeoJSON / GPX document of the routes.
+def non_finite(value: Any, where: str) -> str | None:
+    """The first number in ``value`` that is infinite or NaN, as ``paths[0].effort``; None when all are finite."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else where
+    if isinstance(value, dict):
+        return next((w for k, v in value.items() if (w := non_finite(v, f"{where}.{k}")) is not None), None)
+    if isinstance(value, list | tuple) and value:
+        try:  # a list of numbers or of [x, y] pairs: one vectorised test
+            if np.isfinite(np.asarray(value, dtype=np.float64)).all():
+                return None
+        except (TypeError, ValueError):
+            pass
+        return next((w for i, v in enumerate(value) if (w := non_finite(v, f"{where}[{i}]")) is not None), None)
+    return None
+
+
+def require_finite(paths: list[dict[str, Any]]) -> None:
+    """A 422 naming the first non-finite number of the routes, instead of a bare ``Infinity`` in the answer."""
+    bad = non_finite(paths, "paths")
+    if bad is not None:
+        reason = f"the answer's {bad} is not a finite number: the problem's scale overflows (field size, speeds, step)"
+        raise RequestValidationError([{"loc": ("body",), "msg": reason, "type": "not_finite"}])
+
+
+def route_document(paths: list[dict[str, Any]], fmt: RouteFormat, algorithm: str, echo: dict[str, Any] | None = None) -> Response:
+    """The JSON answer (with the request's ``echo`` keys), or the GeoJSON / GPX document of the routes.
 
     JSON is encoded here, not re-validated against ``PathsOut``: the routes are built by our own
     code in that shape, and validating a thousand points per route cost more than computing it.
+    No format carries a bare ``Infinity`` or ``NaN``: a route whose numbers overflowed is a 422
+    (the inputs are validated so that this cannot happen; this is the last line).
     """
+    require_finite(paths)
     if fmt is RouteFormat.JSON:
-        return Response(json.dumps({"paths": paths}, allow_nan=False), media_type="application/json")
+        return Response(json.dumps({"units": UNITS, **(echo or {}), "paths": paths}, allow_nan=False), media_type="application/json")
     try:
         content, media_type = render_routes([_path_result(p) for p in paths], fmt, algorithm)
     except InvalidInput as exc:

@@ -5,25 +5,29 @@ over ``max_upload_bytes`` is answered 422 (in the validation shape, naming ``bod
 from __future__ import annotations
 
 import json
+import re
 from typing import Any
 
+import numpy as np
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 
 class BodySizeLimit:
     """Pure ASGI middleware: checks ``Content-Length`` up front and counts streamed (chunked) bytes."""
 
-    def __init__(self, app: ASGIApp, max_body_bytes: int, max_upload_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_body_bytes: int, max_upload_bytes: int, multipart_paths: frozenset[str]) -> None:
         self.app = app
         self.max_body_bytes = max_body_bytes
         self.max_upload_bytes = max_upload_bytes
+        self.multipart_paths = multipart_paths
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
-        upload = headers.get("content-type", "").startswith("multipart/")
+        # The upload cap only where a route takes files: a multipart body elsewhere gets the JSON cap.
+        upload = headers.get("content-type", "").startswith("multipart/") and scope["path"].rstrip("/") in self.multipart_paths
         limit = self.max_upload_bytes if upload else self.max_body_bytes
         declared = headers.get("content-length", "")
         if declared.isdigit() and int(declared) > limit:
@@ -74,3 +78,89 @@ class BodySizeLimit:
             }
         )
         await send({"type": "http.response.body", "body": payload})
+
+
+JSON_TYPES = ("application/json",)
+MULTIPART_TYPE = "multipart/form-data"
+MAX_JSON_DEPTH = 64
+"""Deepest nesting of arrays and objects in a JSON body (a GeoJSON FeatureCollection needs 8)."""
+_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+def json_depth(body: bytes) -> int:
+    """Nesting depth of a JSON text, counted on the brackets outside strings (C-speed, no recursion)."""
+    bare = np.frombuffer(_STRING.sub(b'""', body), dtype=np.uint8)
+    if bare.size == 0:
+        return 0
+    step = np.isin(bare, OPENERS).astype(np.int64) - np.isin(bare, CLOSERS).astype(np.int64)
+    return int(np.cumsum(step).max(initial=0))
+
+
+OPENERS = np.frombuffer(b"[{", dtype=np.uint8)
+CLOSERS = np.frombuffer(b"]}", dtype=np.uint8)
+
+
+class BodyGuard:
+    """Pure ASGI middleware for bodies of writes: ``application/json`` everywhere, ``multipart/form-data``
+    only on the paths that take files, anything else 415; a JSON body nested deeper than
+    ``MAX_JSON_DEPTH``, or a URL or JSON body with a NUL character, is answered 422 before any
+    parser recurses into it or a database refuses it.
+
+    A ``text/plain`` body is a "simple" request that a web page may send cross-origin without a
+    preflight; refusing it keeps other sites from writing to a server without keys.
+    """
+
+    def __init__(self, app: ASGIApp, multipart_paths: frozenset[str]) -> None:
+        self.app = app
+        self.multipart_paths = multipart_paths
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        if "\x00" in scope["path"] or b"%00" in scope.get("query_string", b"") or b"\x00" in scope.get("query_string", b""):
+            await _answer(send, 422, [{"loc": ["path"], "msg": "the URL contains a NUL character", "type": "nul_character"}])
+            return
+        if scope["method"] not in ("POST", "PUT", "PATCH"):
+            await self.app(scope, receive, send)
+            return
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
+        media = headers.get("content-type", "").split(";")[0].strip().lower()
+        if media == MULTIPART_TYPE and scope["path"].rstrip("/") in self.multipart_paths:
+            await self.app(scope, receive, send)
+            return
+        if media not in JSON_TYPES:
+            if not media and headers.get("content-length", "0") == "0" and "transfer-encoding" not in headers:
+                await self.app(scope, receive, send)  # no body at all: the route says what it needs
+                return
+            allowed = "application/json" + (f" or {MULTIPART_TYPE}" if scope["path"].rstrip("/") in self.multipart_paths else "")
+            await _answer(send, 415, [{"loc": ["header", "content-type"], "msg": f"{media or 'none'} is not accepted; send {allowed}", "type": "unsupported_media_type"}])
+            return
+        messages: list[Message] = []
+        chunks: list[bytes] = []
+        while True:
+            message = await receive()
+            messages.append(message)
+            chunks.append(message.get("body", b""))
+            if message["type"] != "http.request" or not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        if b"\\u0000" in body or b"\x00" in body:  # no database stores NUL in text (PostgreSQL refuses it)
+            await _answer(send, 422, [{"loc": ["body"], "msg": "the body contains a NUL character", "type": "nul_character"}])
+            return
+        depth = json_depth(body)
+        if depth > MAX_JSON_DEPTH:
+            await _answer(send, 422, [{"loc": ["body"], "msg": f"the JSON is nested {depth} deep; at most {MAX_JSON_DEPTH}", "type": "too_deep"}])
+            return
+
+        async def replay() -> Message:
+            return messages.pop(0) if messages else await receive()
+
+        await self.app(scope, replay, send)
+
+
+async def _answer(send: Send, status: int, detail: list[dict[str, Any]]) -> None:
+    payload = json.dumps({"detail": detail}).encode()
+    headers = [(b"content-type", b"application/json"), (b"content-length", str(len(payload)).encode())]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": payload})

@@ -9,7 +9,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from app.domain.errors import FlowRouteError, InvalidInput
+from app.domain.errors import FlowRouteError, Interrupted, InvalidInput
 
 Registrar = Callable[[argparse._SubParsersAction], None]  # type: ignore[type-arg]
 
@@ -33,6 +33,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InvalidInput as exc:
         print(f"flowroute: error: {exc.field}: {exc.reason}", file=sys.stderr)
         return 2
+    except Interrupted as exc:
+        print(f"flowroute: stopped: {exc}", file=sys.stderr)
+        return 143  # 128 + SIGTERM, as if the signal had ended the process
     except FlowRouteError as exc:
         print(f"flowroute: error: {exc}", file=sys.stderr)
         return 1

@@ -6,23 +6,25 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-from tqdm import tqdm
-
-from app.domain.algorithms.planner import Planner
-from app.domain.algorithms.policy import AnyPolicy, load_policy, save_policy
-from app.domain.algorithms.progress import Progress, ProgressCallback
-from app.domain.algorithms.training import Algorithm, train
 from app.domain.errors import InvalidInput
-from app.domain.experiments import Scenario, attach_effort_ratios, load_scenario, perturb_vortex
-from app.domain.export import RouteFormat, render_routes
-from app.domain.fields.base import FloatArray
-from app.domain.fields.lamb import LambField
-from app.domain.geo import with_lonlat
-from app.domain.navigation.paths import PathResult, rollout
-from app.domain.navigation.rewards import Reward
+
+if TYPE_CHECKING:  # numba, scipy and torch load only when a command runs, so --help stays instant
+    from tqdm import tqdm
+
+    from app.domain.algorithms.planner import Planner
+    from app.domain.algorithms.policy import AnyPolicy
+    from app.domain.algorithms.progress import ProgressCallback
+    from app.domain.experiments import Scenario
+    from app.domain.fields.base import FloatArray
+    from app.domain.navigation.paths import PathResult
+
+# The names of ``Algorithm``, ``Reward`` and ``RouteFormat`` (a unit test keeps them equal),
+# written out so that building the parser imports none of the compiled modules.
+ALGORITHMS = ("sarsa", "qlearning", "dqn", "dueling_dqn")
+REWARDS = ("energy", "lan")
+ROUTE_FORMATS = ("json", "geojson", "gpx")
 
 
 def _point_arg(text: str) -> tuple[float, float]:
@@ -33,7 +35,37 @@ def _point_arg(text: str) -> tuple[float, float]:
     return x, y
 
 
+def _hyperparameters(text: str | None) -> dict[str, Any]:
+    """``--hyperparameters '{"grid_x": 70}'``: a JSON object (checked key by key by ``train``)."""
+    if text is None:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidInput("hyperparameters", f"not valid JSON ({exc.msg} at column {exc.colno})") from None
+    if not isinstance(value, dict):
+        raise InvalidInput("hyperparameters", 'must be a JSON object, e.g. {"grid_x": 70, "grid_y": 70}')
+    return value
+
+
+class FileCheckpoint:
+    """A DQN run's checkpoint in one file, replaced atomically (``--checkpoint``)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def load(self) -> bytes | None:
+        return self.path.read_bytes() if self.path.is_file() else None
+
+    def save(self, data: bytes) -> None:
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_bytes(data)
+        tmp.replace(self.path)
+
+
 def _starts(scenario: Scenario, given: list[tuple[float, float]] | None) -> FloatArray:
+    import numpy as np
+
     starts = np.array(given, dtype=np.float64).reshape(-1, 2) if given else scenario.starts
     if starts.shape[0] == 0:
         raise InvalidInput("start", "the scenario has no starts; pass --start X,Y")
@@ -43,6 +75,10 @@ def _starts(scenario: Scenario, given: list[tuple[float, float]] | None) -> Floa
 
 
 def _progress_bar(total: int, label: str) -> tuple[ProgressCallback, tqdm]:  # type: ignore[type-arg]
+    from tqdm import tqdm
+
+    from app.domain.algorithms.progress import Progress
+
     bar = tqdm(total=total, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True, leave=False)
 
     def update(p: Progress) -> None:
@@ -58,13 +94,50 @@ def _check_policy(policy: AnyPolicy, scenario: Scenario) -> None:
         raise InvalidInput("policy", f"trained on bounds {trained}, but the scenario's are {given}")
 
 
-def _routes(scenario: Scenario, policy: AnyPolicy, starts: FloatArray, planner: Planner | None = None) -> list[PathResult]:
-    paths = rollout(scenario.world, policy, starts)
-    return attach_effort_ratios(paths, (planner or Planner(scenario.world)).routes(starts))
+def _time_arg(scenario: Scenario, text: str, field: str) -> float:
+    """A time argument: ISO on geographic fields, seconds on metric ones."""
+    from app.domain.experiments import parse_departure
+
+    is_geo = getattr(scenario.flow, "geo", None) is not None
+    try:
+        return parse_departure(text if is_geo else float(text), scenario.flow, field)
+    except ValueError:
+        raise InvalidInput(field, f"must be a number of seconds on a metric field, got {text!r}") from None
+
+
+def _departure(scenario: Scenario, text: str | None) -> float | None:
+    """``--departure``: ISO on geographic fields, seconds on metric ones; default the scenario's."""
+    return scenario.departure if text is None else _time_arg(scenario, text, "departure")
+
+
+def _departure_window(scenario: Scenario, text: str | None) -> tuple[float, float] | None:
+    """``--departure-window START,END`` (times as ``--departure``)."""
+    if text is None:
+        return None
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise InvalidInput("departure_window", f"must be START,END, got {text!r}")
+    lo, hi = (_time_arg(scenario, part.strip(), "departure_window") for part in parts)
+    return lo, hi
+
+
+def _routes(
+    scenario: Scenario, policy: AnyPolicy, starts: FloatArray, planner: Planner | None = None, departure: float | None = None
+) -> list[PathResult]:
+    from app.domain.algorithms.strategies import reference_routes
+    from app.domain.experiments import attach_effort_ratios
+    from app.domain.navigation.paths import rollout
+
+    paths = rollout(scenario.world, policy, starts, departure)
+    reference = planner.routes(starts) if planner is not None else reference_routes(scenario.world, starts, departure)
+    return attach_effort_ratios(paths, reference)
 
 
 def _emit(paths: list[PathResult], fmt: str | None, scenario: Scenario, algorithm: str | None) -> None:
     """A table for people, or a ``--format`` document (lon/lat added on geographic fields)."""
+    from app.domain.export import render_routes
+    from app.domain.geo import with_lonlat
+
     if fmt is not None:
         print(render_routes(with_lonlat(paths, scenario.flow), fmt, algorithm)[0])
         return
@@ -75,22 +148,48 @@ def _emit(paths: list[PathResult], fmt: str | None, scenario: Scenario, algorith
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from app.domain.algorithms.policy import save_policy
+    from app.domain.algorithms.training import Algorithm, default_episodes, train
+    from app.domain.experiments import load_scenario
+    from app.domain.navigation.rewards import Reward
+
     scenario = load_scenario(args.scenario)
     algorithm = Algorithm.parse(args.algorithm)
     reward = Reward.parse(args.reward)
-    callback, bar = _progress_bar(args.episodes, f"{algorithm.value}/{reward.value}")
+    hyperparameters = _hyperparameters(args.hyperparameters)
+    defaults = scenario.defaults
+    if algorithm.is_tabular and defaults is not None:
+        hyperparameters = {**defaults.tabular(), **hyperparameters}
+    episodes = (
+        default_episodes(algorithm, defaults.episodes if defaults else 20_000, hyperparameters) if args.episodes is None else args.episodes
+    )
+    if args.threads is not None:
+        if args.threads < 1:
+            raise InvalidInput("threads", "must be at least 1")
+        if not algorithm.is_tabular:  # the tabular learners run one compiled loop on one core
+            hyperparameters["threads"] = args.threads
+    callback, bar = _progress_bar(episodes, f"{algorithm.value}/{reward.value}")
     try:
-        result = train(scenario.world, algorithm, reward, args.episodes, args.seed, callback=callback, device=args.device)
+        store = None if args.checkpoint is None or algorithm.is_tabular else FileCheckpoint(args.checkpoint)
+        window = _departure_window(scenario, args.departure_window)
+        result = train(scenario.world, algorithm, reward, episodes, args.seed, hyperparameters, callback, args.device, store, window)
     finally:
         bar.close()
     save_policy(result.policy, args.out)
+    if args.checkpoint is not None:
+        args.checkpoint.unlink(missing_ok=True)  # the run finished: its policy replaces the checkpoint
     print(
         json.dumps(
             {
                 "algorithm": algorithm.value,
                 "reward": reward.value,
-                "episodes": args.episodes,
+                "episodes": episodes,
                 "seed": args.seed,
+                "step_length": scenario.vessel.step_length,
+                "max_steps": scenario.world.max_steps,
+                "goal_radius": scenario.world.radius,
+                "defaults": None if defaults is None else defaults.to_dict(),
+                "hyperparameters": result.policy.meta.get("hyperparameters", hyperparameters),
                 "wall_seconds": round(result.wall_seconds, 3),
                 "env_steps": result.log.env_steps,
                 "env_steps_per_second": round(result.log.env_steps / max(result.wall_seconds, 1e-9)),
@@ -104,29 +203,46 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_route(args: argparse.Namespace) -> int:
+    from app.domain.algorithms.policy import load_policy
+    from app.domain.experiments import load_scenario
+
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
-    _emit(_routes(scenario, policy, _starts(scenario, args.start)), args.format, scenario, policy.meta.get("algorithm"))
+    paths = _routes(scenario, policy, _starts(scenario, args.start), departure=_departure(scenario, args.departure))
+    _emit(paths, args.format, scenario, policy.meta.get("algorithm"))
     return 0
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    from app.domain.experiments import load_scenario
+
     scenario = load_scenario(args.scenario)
-    _emit(Planner(scenario.world).routes(_starts(scenario, args.start)), args.format, scenario, "planner")
+    from app.domain.algorithms.strategies import Strategy, plan_routes
+
+    paths = plan_routes(scenario.world, _starts(scenario, args.start), Strategy.parse(args.strategy), _departure(scenario, args.departure))
+    _emit(paths, args.format, scenario, "planner")
     return 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from app.domain.algorithms.policy import load_policy
+    from app.domain.experiments import load_scenario, perturb_vortex
+
     scenario = perturb_vortex(load_scenario(args.scenario), args.move_vortex, args.percent)
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
-    _emit(_routes(scenario, policy, _starts(scenario, args.start)), args.format, scenario, policy.meta.get("algorithm"))
+    paths = _routes(scenario, policy, _starts(scenario, args.start), departure=_departure(scenario, args.departure))
+    _emit(paths, args.format, scenario, policy.meta.get("algorithm"))
     return 0
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
+    from app.domain.algorithms.training import Algorithm
     from app.domain.experiment_run import run_experiment
+    from app.domain.experiments import load_scenario, perturb_vortex
+    from app.domain.fields.lamb import LambField
+    from app.domain.navigation.rewards import Reward
 
     scenario = load_scenario(args.scenario)
     algorithms = [Algorithm.parse(a) for a in args.algorithms]
@@ -149,22 +265,42 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def _add_format(p: argparse.ArgumentParser) -> None:
-    formats = [f.value for f in RouteFormat]
-    p.add_argument("--format", choices=formats, help="print the routes as json, geojson or gpx (gpx: geographic fields only)")
-    p.add_argument("--json", dest="format", action="store_const", const=RouteFormat.JSON.value, help="alias of --format json")
+    p.add_argument("--format", choices=ROUTE_FORMATS, help="print the routes as json, geojson or gpx (gpx: geographic fields only)")
+    p.add_argument("--json", dest="format", action="store_const", const="json", help="alias of --format json")
 
 
 def register(sub: Any) -> None:
-    algorithms = [a.value for a in Algorithm]
-    rewards = [r.value for r in Reward]
+    algorithms = list(ALGORITHMS)
+    rewards = list(REWARDS)
 
     p = sub.add_parser("train", help="train a policy on a scenario")
     p.add_argument("scenario", type=Path)
     p.add_argument("--algorithm", required=True, help=f"one of {', '.join(algorithms)}")
     p.add_argument("--reward", default="energy", help=f"one of {', '.join(rewards)}")
-    p.add_argument("--episodes", type=int, default=20_000)
+    p.add_argument(
+        "--episodes",
+        type=int,
+        help="default: 20,000 on analytic fields, more on large gridded ones, times time_bins for a tabular learner (see docs)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="torch device for dqn / dueling_dqn (cpu, cuda, auto)")
+    p.add_argument(
+        "--hyperparameters",
+        metavar="JSON",
+        help='overrides of the learner\'s defaults, e.g. \'{"grid_x": 70, "grid_y": 70}\' (tabular) or \'{"num_envs": 64}\' (dqn)',
+    )
+    p.add_argument("--threads", type=int, help="torch threads for dqn / dueling_dqn (default: one per core)")
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        metavar="FILE",
+        help="dqn / dueling_dqn: save the run here every checkpoint_every_s seconds and on SIGTERM; resume from it if it exists",
+    )
+    p.add_argument(
+        "--departure-window",
+        metavar="START,END",
+        help="episodes depart at random times in it (ISO on geographic fields, seconds on metric ones); default the field's first time",
+    )
     p.add_argument("--out", type=Path, required=True, help="policy file to write (.npz)")
     p.set_defaults(handler=cmd_train)
 
@@ -176,6 +312,9 @@ def register(sub: Any) -> None:
         p.add_argument("policy", type=Path)
         p.add_argument("--scenario", type=Path, required=True)
         p.add_argument("--start", type=_point_arg, action="append", help="X,Y (repeatable)")
+        p.add_argument(
+            "--departure", help="ISO time (geographic fields) or seconds (metric); default the scenario's, else the field's first time"
+        )
         _add_format(p)
         if name == "evaluate":
             p.add_argument("--move-vortex", type=int, required=True, help="vortex number (1-based)")
@@ -185,6 +324,14 @@ def register(sub: Any) -> None:
     p = sub.add_parser("plan", help="full-knowledge minimum-effort routes")
     p.add_argument("scenario", type=Path)
     p.add_argument("--start", type=_point_arg, action="append", help="X,Y (repeatable)")
+    p.add_argument(
+        "--departure", help="ISO time (geographic fields) or seconds (metric); default the scenario's, else the field's first time"
+    )
+    p.add_argument(
+        "--strategy",
+        default="timed",
+        help="timed (time-dependent planner, default), static (plan on the departure snapshot) or replan (daily)",
+    )
     _add_format(p)
     p.set_defaults(handler=cmd_plan)
 

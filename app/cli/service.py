@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
+import secrets
 import signal
 import sys
 import threading
-from typing import Any
+from typing import Any, NoReturn
 
-from app.settings import get_settings
+from pydantic import SecretStr
 
 
 def _logging() -> None:
@@ -28,20 +30,42 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from app.main import create_app
 
     _logging()
+    from app.settings import get_settings  # pydantic-settings loads only for these commands
+
     settings = get_settings()
     viewer = None
     if settings.viewer and not args.no_viewer:
         from frontend.app import start_viewer
 
+        if settings.api_key_set and settings.viewer_api_key is None:  # the viewer's POSTs (routes) need a key too
+            settings = settings.model_copy(update={"viewer_api_key": SecretStr(secrets.token_urlsafe(32))})
+        key = None if settings.viewer_api_key is None else settings.viewer_api_key.get_secret_value()
         api_host = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
-        viewer = start_viewer(f"http://{api_host}:{args.port}", host=args.host, port=args.viewer_port or settings.viewer_port)
+        viewer = start_viewer(
+            f"http://{api_host}:{args.port}", host=args.host, port=args.viewer_port or settings.viewer_port, api_key=key if settings.api_key_set else None
+        )
         logging.getLogger("flowroute.serve").info("viewer on %s", viewer.url)
     try:
-        uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False)
+        uvicorn.run(
+            create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False, timeout_graceful_shutdown=1,
+            timeout_keep_alive=settings.keep_alive_seconds,
+        )  # fmt: skip
     finally:
         if viewer is not None:
             viewer.stop()
-    return 0
+    _exit_now()
+
+
+def _exit_now() -> NoReturn:
+    """Exit as soon as our own shutdown is done (jobs released, Ray stopped, database closed).
+
+    Interpreter finalisation would then run Ray's atexit hooks and join its threads, which wait
+    on processes the same group signal already stopped: seconds for nothing (issue 11).
+    """
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def cmd_worker(args: argparse.Namespace) -> int:
@@ -50,6 +74,8 @@ def cmd_worker(args: argparse.Namespace) -> int:
     from workers.runner import Worker
 
     _logging()
+    from app.settings import get_settings  # pydantic-settings loads only for these commands
+
     settings = get_settings()
     if args.slots:
         settings = settings.model_copy(update={"worker_slots": args.slots})
@@ -65,10 +91,11 @@ def cmd_worker(args: argparse.Namespace) -> int:
     logging.getLogger("flowroute.worker").info("worker %s on %s", worker.id, engine.url.render_as_string(hide_password=True))
     worker.run(stop)
     engine.dispose()
-    return 0
+    _exit_now()
 
 
 def cmd_db_upgrade(args: argparse.Namespace) -> int:
+    from app.settings import get_settings
     from app.storage.db import make_engine
     from app.storage.migrate import upgrade
 

@@ -12,6 +12,11 @@ time rounded to the dataset's step, the depth and the variables; a file is valid
 within a step, region covered, some water, size cap) before it is written atomically, so a
 key present on disk is complete and is never downloaded again.
 
+A request with ``time_end`` is a window: the toolbox is asked for every snapshot from the
+start to the end, both snapped outward to the dataset's steps (so the flow is interpolated,
+not held, up to the window's ends), and every one of them is kept. The key then carries the
+snapped window; the data must reach each end of the window within one step.
+
 Importing this module registers the ``"netcdf"`` scenario field loader.
 """
 
@@ -50,7 +55,8 @@ from app.domain.cmems_errors import (
     ServiceUnavailable,
 )
 from app.domain.errors import FlowRouteError, InvalidInput
-from app.domain.fields.netcdf import DEFAULT_MAX_CELLS, ImportedField, from_dataset, open_current_file, parse_time
+from app.domain.fields.hdf5 import hdf5_access
+from app.domain.fields.netcdf import DEFAULT_MAX_CELLS, FIELD_CAP_HINT, ImportedField, from_dataset, open_current_file, parse_time
 from app.domain.geo import BBox, parse_bbox
 
 DEFAULT_DATASET = "cmems_mod_glo_phy_anfc_0.083deg_PT1H-m"
@@ -63,6 +69,9 @@ SURFACE_DEPTH = 0.49402499198913574
 DEFAULT_DEADLINE_S = 120.0
 CACHE_SCHEMA = 1
 """Bump when the cached file layout changes, so old files are not served as hits."""
+WINDOW_NODE_STEPS_PER_CELL = 16
+"""A window may hold at most this many times ``max_cells`` grid values (nodes x time steps): 16
+snapshots of the largest box, 540 hourly steps (22 days) of a 10 x 5 degree one."""
 _ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
 _CREDIT = "E.U. Copernicus Marine Service Information (CMEMS)"
 
@@ -78,14 +87,29 @@ def _dataset_step(dataset_id: str) -> tuple[str, int]:
     return "hour", 1
 
 
-def _round_time(dataset_id: str, t: datetime) -> datetime:
-    """The time a request is fetched (and keyed) at: the nearest step boundary of the dataset."""
+def _round_time(dataset_id: str, t: datetime, how: str = "nearest") -> datetime:
+    """The step boundary of the dataset ``nearest`` to ``t`` (a snapshot is fetched and keyed
+    there), or the one at or before it (``floor``) or at or after it (``ceil``): a window's ends."""
     unit, n = _dataset_step(dataset_id)
     if unit == "month":
-        return datetime(t.year, t.month, 1)
+        first = datetime(t.year, t.month, 1)
+        if how == "ceil" and t > first:
+            return datetime(t.year + t.month // 12, t.month % 12 + 1, 1)
+        return first
     seconds = 3600 * n if unit == "hour" else 86400 * n
     epoch = datetime(1970, 1, 1)
-    return epoch + timedelta(seconds=round((t - epoch).total_seconds() / seconds) * seconds)
+    steps = (t - epoch).total_seconds() / seconds
+    k = math.floor(steps) if how == "floor" else math.ceil(steps) if how == "ceil" else round(steps)
+    return epoch + timedelta(seconds=k * seconds)
+
+
+def _steps_between(dataset_id: str, start: datetime, end: datetime) -> int:
+    """Dataset steps from ``start`` to ``end`` (both on the step grid), ends included."""
+    unit, n = _dataset_step(dataset_id)
+    if unit == "month":
+        return ((end.year - start.year) * 12 + end.month - start.month) // n + 1
+    seconds = 3600 * n if unit == "hour" else 86400 * n
+    return round((end - start).total_seconds() / seconds) + 1
 
 
 def time_tolerance(dataset_id: str) -> timedelta:
@@ -102,10 +126,11 @@ def _snap(value: float, origin: float, up: bool) -> float:
 
 @dataclass(frozen=True, kw_only=True)
 class CmemsRequest:
-    """One CMEMS snapshot: region, time, depth (None = surface), dataset and variables."""
+    """One CMEMS snapshot (or with ``time_end`` a window of them): region, time, depth (None = surface), dataset and variables."""
 
     bbox: BBox
     time: datetime
+    time_end: datetime | None = None
     dataset_id: str = DEFAULT_DATASET
     dataset_version: str | None = None
     depth: float | None = None
@@ -114,6 +139,10 @@ class CmemsRequest:
     def __post_init__(self) -> None:
         object.__setattr__(self, "bbox", self.bbox if isinstance(self.bbox, BBox) else parse_bbox(self.bbox))
         object.__setattr__(self, "time", parse_time(self.time))
+        if self.time_end is not None:
+            object.__setattr__(self, "time_end", parse_time(self.time_end, "time_end"))
+            if self.time_end < self.time:
+                raise InvalidInput("time_end", f"{self.time_end:%Y-%m-%dT%H:%M:%SZ} is before the window's start {self.time:%Y-%m-%dT%H:%M:%SZ}")
         if not isinstance(self.dataset_id, str) or not _ID_PATTERN.match(self.dataset_id):
             raise InvalidInput("dataset_id", "must be a CMEMS dataset id such as cmems_mod_glo_phy_anfc_0.083deg_PT1H-m")
         if self.dataset_version is not None and not _ID_PATTERN.match(self.dataset_version):
@@ -136,7 +165,19 @@ class CmemsRequest:
 
     @property
     def fetch_time(self) -> datetime:
-        return _round_time(self.dataset_id, self.time)
+        """The snapshot's step, or the window's first step (at or before its start)."""
+        return _round_time(self.dataset_id, self.time, "nearest" if self.time_end is None else "floor")
+
+    @property
+    def fetch_end(self) -> datetime | None:
+        """A window's last step (at or after its end); None for a snapshot."""
+        return None if self.time_end is None else _round_time(self.dataset_id, self.time_end, "ceil")
+
+    @property
+    def estimated_steps(self) -> int:
+        """Time steps the request spans: 1 for a snapshot."""
+        end = self.fetch_end
+        return 1 if end is None else _steps_between(self.dataset_id, self.fetch_time, end)
 
     def key_fields(self) -> dict[str, Any]:
         return {
@@ -147,6 +188,8 @@ class CmemsRequest:
             "time": self.fetch_time.strftime("%Y-%m-%dT%H:%M:%SZ"),
             "depth": "surface" if self.depth is None else round(float(self.depth), 3),
             "variables": sorted(self.variables),
+            # Only windows carry an end, so a snapshot's key (and its cached file) is what it always was.
+            **({} if self.fetch_end is None else {"time_end": self.fetch_end.strftime("%Y-%m-%dT%H:%M:%SZ")}),
         }
 
     @property
@@ -295,7 +338,8 @@ def _write_atomic(ds: xr.Dataset, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(prefix=path.stem, suffix=".nc.tmp", dir=path.parent)
     os.close(fd)
     try:
-        ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
+        with hdf5_access():
+            ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
         with open(tmp, "rb+") as handle:
             os.fsync(handle.fileno())
         os.replace(tmp, path)
@@ -303,6 +347,16 @@ def _write_atomic(ds: xr.Dataset, path: Path) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _check_window_covered(request: CmemsRequest, times: tuple[datetime, ...], tolerance: timedelta) -> None:
+    """The data must reach each end of the window within one step (the toolbox silently serves what it has)."""
+    assert request.time_end is not None
+    served = f"the dataset serves {times[0]:%Y-%m-%dT%H:%M:%SZ} .. {times[-1]:%Y-%m-%dT%H:%M:%SZ}"
+    if times[0] - request.time > tolerance:
+        raise InvalidInput("time_start", f"the window starts before the data: {served}")
+    if request.time_end - times[-1] > tolerance:
+        raise InvalidInput("time_end", f"the window ends after the data: {served}")
 
 
 def fetch_cmems(
@@ -324,7 +378,11 @@ def fetch_cmems(
         return path
     nodes = request.estimated_nodes()
     if nodes > max_cells:
-        raise InvalidInput("bbox", f"the region has about {nodes} grid nodes over the limit of {max_cells}; use a smaller box")
+        raise InvalidInput("bbox", f"the region has about {nodes} grid nodes over the limit of {max_cells}; {FIELD_CAP_HINT}")
+    steps, cap = request.estimated_steps, WINDOW_NODE_STEPS_PER_CELL * max_cells
+    if steps > 1 and nodes * steps > cap:
+        reason = f"the window has {steps} time steps of about {nodes} grid nodes, over the limit of {cap} values; shorten the window or the box"
+        raise InvalidInput("time_end", reason)
     if request.dataset_id.startswith("cmems_mod_glo_") and request.bbox.lat_min < GRID_ORIGIN[1]:
         raise InvalidInput("bbox", f"latitude {request.bbox.lat_min:g} is outside the dataset (it covers -80 .. 90)")
     user, secret = resolve_credentials(username, password, credentials_file)
@@ -336,6 +394,7 @@ def fetch_cmems(
         box = request.snapped_bbox
         depth = SURFACE_DEPTH if request.depth is None else float(request.depth)
         when = request.fetch_time.replace(tzinfo=UTC)
+        until = when if request.fetch_end is None else request.fetch_end.replace(tzinfo=UTC)
 
         def download() -> xr.Dataset | None:
             ds = toolbox.open_dataset(
@@ -349,7 +408,7 @@ def fetch_cmems(
                 minimum_depth=depth,
                 maximum_depth=depth,
                 start_datetime=when,
-                end_datetime=when,
+                end_datetime=until,
                 coordinates_selection_method="outside",
                 username=user,
                 password=secret,
@@ -364,7 +423,12 @@ def fetch_cmems(
         if ds is None:  # the toolbox swallowed its own prompt's abort
             raise ServiceUnavailable(CREDENTIALS_MISSING, f"CMEMS credentials are not configured: {CREDENTIALS_HELP}")
         # Validate with the import pipeline before caching: time within a step, box covered, water, size.
-        from_dataset(ds, request.bbox, request.time, request.depth, max_cells, request.dataset_id, time_tolerance(request.dataset_id))
+        tolerance = time_tolerance(request.dataset_id)
+        if request.time_end is None:
+            from_dataset(ds, request.bbox, request.time, request.depth, max_cells, request.dataset_id, tolerance)
+        else:
+            checked = from_dataset(ds, request.bbox, request.fetch_time, request.depth, max_cells, request.dataset_id, tolerance, request.fetch_end)
+            _check_window_covered(request, checked.metadata.times, tolerance)
         ds.attrs.update(
             {
                 "flowroute_dataset_id": request.dataset_id,
@@ -390,6 +454,7 @@ def load_cmems_field(
 ) -> tuple[ImportedField, Path]:
     """``fetch_cmems`` then import the cached file cut to the request's box: (field + metadata, path)."""
     path = fetch_cmems(request, cache_dir, username, password, credentials_file, deadline_s, max_cells)
-    imported = open_current_file(path, request.bbox, request.time, request.depth, max_cells, time_tolerance(request.dataset_id))
+    time = request.time if request.time_end is None else request.fetch_time
+    imported = open_current_file(path, request.bbox, time, request.depth, max_cells, time_tolerance(request.dataset_id), request.fetch_end)
     meta = replace(imported.metadata, source=f"cmems:{request.dataset_id}")
     return ImportedField(imported.field, meta), path

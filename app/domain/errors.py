@@ -2,10 +2,14 @@
 
 FlowRouteError
 ├── InvalidInput      a user-supplied value is unusable; names the field and the reason
-└── Cancelled         a training run was stopped by its progress callback
+├── Cancelled         a training run was stopped by its progress callback
+└── Interrupted       a training run stopped on SIGTERM (after saving its checkpoint, if it has a store)
 """
 
 from __future__ import annotations
+
+from enum import StrEnum
+from typing import Self
 
 
 class FlowRouteError(Exception):
@@ -23,3 +27,24 @@ class InvalidInput(FlowRouteError):
 
 class Cancelled(FlowRouteError):
     """Training was cancelled through its callback before it finished."""
+
+
+class Interrupted(FlowRouteError):
+    """The process was asked to stop (SIGTERM) during training; a retry resumes from the checkpoint."""
+
+
+class Choice(StrEnum):
+    """A closed set of names a user picks from (algorithm, reward, strategy, format): ``parse``
+    turns an unknown name into an ``InvalidInput`` naming the field and every choice."""
+
+    @classmethod
+    def field_name(cls) -> str:
+        return cls.__name__.lower()
+
+    @classmethod
+    def parse(cls, value: str) -> Self:
+        try:
+            return cls(value)
+        except ValueError:
+            choices = ", ".join(c.value for c in cls)
+            raise InvalidInput(cls.field_name(), f"unknown {cls.field_name()} {value!r}; choose one of {choices}") from None

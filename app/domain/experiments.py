@@ -16,9 +16,10 @@ from app.domain.errors import InvalidInput
 from app.domain.fields.base import Bounds, FloatArray, FlowField
 from app.domain.fields.lamb import LambField, Vortex
 from app.domain.geo import resolve_geographic_keys
+from app.domain.navigation.defaults import ProblemDefaults, problem_defaults
 from app.domain.navigation.obstacles import Polygon, validate_polygon
 from app.domain.navigation.paths import PathResult
-from app.domain.navigation.vessel import Vessel, default_step_length
+from app.domain.navigation.vessel import Vessel
 from app.domain.navigation.world import DEFAULT_MAX_STEPS, World
 
 
@@ -34,6 +35,10 @@ class Scenario:
     polygons: tuple[Polygon, ...] = ()
     goal_radius: float | None = None
     max_steps: int = DEFAULT_MAX_STEPS
+    defaults: ProblemDefaults | None = None
+    """What the problem gets where the scenario is silent (episodes, tabular grid): see ``navigation.defaults``."""
+    departure: float | None = None
+    """Field time (s; UNIX s on geographic fields) the routes leave at; None: the field's first time."""
 
     @cached_property
     def world(self) -> World:
@@ -50,6 +55,17 @@ def _point(value: Any, field: str) -> tuple[float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 2:
         raise InvalidInput(field, "must be an [x, y] pair")
     return _number(value[0], field), _number(value[1], field)
+
+
+def parse_departure(value: Any, flow: FlowField, field: str = "departure") -> float:
+    """A departure: an ISO time on geographic fields (-> UNIX s), seconds on metric ones."""
+    if getattr(flow, "geo", None) is not None:
+        if not isinstance(value, str):
+            raise InvalidInput(field, "must be an ISO-8601 time on a geographic field, e.g. 2024-01-02T00:00:00Z")
+        from app.domain.fields.netcdf import parse_time, unix_seconds
+
+        return unix_seconds(parse_time(value, field))
+    return _number(value, field)
 
 
 def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
@@ -83,7 +99,8 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
             values = [_number(v.get(key), f"scenario.vortices[{i}].{key}") for key in ("x", "y", "delta", "gamma")]
             if values[2] <= 0:
                 raise InvalidInput(f"scenario.vortices[{i}].delta", "must be positive")
-            vortices.append(Vortex(*values))
+            drift = _point(v["drift"], f"scenario.vortices[{i}].drift") if "drift" in v else (0.0, 0.0)
+            vortices.append(Vortex(values[0], values[1], values[2], values[3], drift[0], drift[1]))
         flow = LambField(bounds, tuple(vortices))
     raw_obstacles = data.get("obstacles", [])
     if not isinstance(raw_obstacles, list):
@@ -93,7 +110,9 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
     if not isinstance(vessel_spec, dict):
         raise InvalidInput("scenario.vessel", "must be an object {speed, step_length}")
     speed = _number(vessel_spec.get("speed", 1.0), "scenario.vessel.speed")
-    step = _number(vessel_spec.get("step_length", default_step_length(flow.bounds.shorter_side)), "scenario.vessel.step_length")
+    given_step = vessel_spec.get("step_length")
+    defaults = problem_defaults(flow, None if given_step is None else _number(given_step, "scenario.vessel.step_length"))
+    step = defaults.step_length
     try:
         vessel = Vessel(speed=speed, step_length=step)
     except InvalidInput as exc:
@@ -106,9 +125,10 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
         raise InvalidInput("scenario.starts", "must be a list of [x, y] pairs")
     starts = np.array([_point(s, f"scenario.starts[{i}]") for i, s in enumerate(raw_starts)], dtype=np.float64).reshape(-1, 2)
     goal_radius = data.get("goal_radius")
-    max_steps = data.get("max_steps", DEFAULT_MAX_STEPS)
+    max_steps = data.get("max_steps", defaults.max_steps)
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise InvalidInput("scenario.max_steps", "must be a positive integer")
+    departure = None if data.get("departure") is None else parse_departure(data["departure"], flow, "scenario.departure")
     scenario = Scenario(
         name,
         flow,
@@ -118,6 +138,8 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
         polygons,
         None if goal_radius is None else _number(goal_radius, "scenario.goal_radius"),
         max_steps,
+        defaults,
+        departure,
     )
     try:
         world = scenario.world
@@ -202,6 +224,16 @@ def converged_window(returns: FloatArray, fraction: float = 0.1) -> FloatArray:
     return np.asarray(returns[-n:], dtype=np.float64)
 
 
+def mean_ci95(values: Any) -> tuple[float, float, float, float]:
+    """(mean, sample std, 95 % Student-t interval low, high) of per-seed values; a single seed has a zero-width interval."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    n = v.size
+    mean = float(v.mean())
+    std = float(v.std(ddof=1)) if n > 1 else 0.0
+    half = float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n)) if n > 1 else 0.0
+    return mean, std, mean - half, mean + half
+
+
 def seed_statistics(returns_per_seed: list[FloatArray], fraction: float = 0.1) -> SeedStatistics:
     """Statistics of the converged return over seeds (each entry: one seed's episode returns)."""
     if not returns_per_seed:
@@ -209,17 +241,16 @@ def seed_statistics(returns_per_seed: list[FloatArray], fraction: float = 0.1) -
     windows = [converged_window(r, fraction) for r in returns_per_seed]
     per_seed = np.array([w.mean() for w in windows])
     n = per_seed.size
-    mean = float(per_seed.mean())
-    std = float(per_seed.std(ddof=1)) if n > 1 else 0.0
-    half = float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n)) if n > 1 else 0.0
+    mean, std, low, high = mean_ci95(per_seed)
     pooled = np.concatenate(windows)
     return SeedStatistics(
-        n, mean, std, mean - half, mean + half, float(pooled.mean()), float(pooled.std()), tuple(float(v) for v in per_seed)
+        n, mean, std, low, high, float(pooled.mean()), float(pooled.std()), tuple(float(v) for v in per_seed)
     )
 
 
 def attach_effort_ratios(paths: list[PathResult], reference: list[PathResult]) -> list[PathResult]:
-    """Set ``effort_ratio = effort / planner effort`` start by start (None where undefined)."""
+    """Set ``effort_ratio = effort / planner effort`` start by start; None where undefined, and for a route
+    that did not arrive (its effort stops short of the goal, so a ratio would flatter or mislead)."""
     for path, ref in zip(paths, reference, strict=True):
-        path.effort_ratio = path.effort / ref.effort if ref.reached and ref.effort > 0 else None
+        path.effort_ratio = path.effort / ref.effort if path.reached and ref.reached and ref.effort > 0 else None
     return paths

@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import json
 import xml.etree.ElementTree as ET
-from enum import StrEnum
 from typing import Any
 
 import numpy as np
 
-from app.domain.errors import InvalidInput
+from app.domain.errors import Choice, InvalidInput
 from app.domain.fields.base import FloatArray
 from app.domain.navigation.paths import PathResult
 
@@ -30,7 +29,7 @@ METRIC_CRS = {"crs": "local-xy", "units": "m"}
 """The scenario's local metric frame (x east, y north), for synthetic fields (SPEC 1)."""
 
 
-class RouteFormat(StrEnum):
+class RouteFormat(Choice):
     """The route document formats; :data:`MEDIA_TYPES` gives each one's media type."""
 
     JSON = "json"
@@ -38,11 +37,13 @@ class RouteFormat(StrEnum):
     GPX = "gpx"
 
     @classmethod
-    def parse(cls, value: str) -> RouteFormat:
-        try:
-            return cls(value.lower())
-        except ValueError:
-            raise InvalidInput("format", f"unknown format {value!r}; choose one of json, geojson, gpx") from None
+    def field_name(cls) -> str:
+        return "format"
+
+    @classmethod
+    def _missing_(cls, value: object) -> RouteFormat | None:
+        """Formats are case-blind (``?format=GeoJSON``)."""
+        return cls.__members__.get(value.upper()) if isinstance(value, str) else None
 
 
 MEDIA_TYPES = {
@@ -123,7 +124,8 @@ def to_gpx(paths: list[PathResult], algorithm: str | None = None) -> str:
         # GPX 1.1 fixes the child order: name, cmt, desc, src, link, number, type, extensions, rtept.
         ET.SubElement(rte, f"{{{GPX_NS}}}name").text = f"{label} {i + 1}"
         ET.SubElement(rte, f"{{{GPX_NS}}}desc").text = (
-            f"effort {path.effort:.3f}, time {path.time:.0f} s, distance {path.distance:.0f} m, "
+            f"effort {path.effort:.3f} m^2/s (time integral of the squared through-water speed), time {path.time:.0f} s, "
+            f"distance {path.distance / 1000:.3f} km, "
             f"steps {path.steps}, reached {'yes' if path.reached else 'no'}, effort_ratio {ratio}"
         )
         ET.SubElement(rte, f"{{{GPX_NS}}}src").text = "FlowRoute"

@@ -1,4 +1,5 @@
-"""Geography at the edges of the metric core: lon/lat boxes, points, GeoJSON obstacles, path lon/lat.
+"""Geography at the edges of the metric core: lon/lat boxes, points, obstacles (metre polygons or
+GeoJSON), path lon/lat. The one adapter for all of them: the service and the CLI both use it.
 
 The navigation core works in a local metric frame (SPEC 1). A geographic region is a lon/lat
 box mapped to that frame about its centre with :class:`GeoFrame` (equirectangular); this
@@ -14,7 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from app.domain.errors import InvalidInput
-from app.domain.fields.base import FloatArray, FlowField
+from app.domain.fields.base import Bounds, FloatArray, FlowField
 from app.domain.fields.gridded import GriddedField
 from app.domain.fields.projection import GeoFrame
 from app.domain.navigation.obstacles import Polygon, validate_polygon
@@ -108,28 +109,33 @@ def xy_to_lonlat(frame: GeoFrame, xy: FloatArray) -> FloatArray:
     return lonlat
 
 
-def _ring(frame: GeoFrame, ring: Any, field: str) -> Polygon:
+Named = tuple[str, Polygon]
+"""A polygon (k, 2) m and the request field it came from (errors name it)."""
+
+
+def _ring(frame: GeoFrame | None, ring: Any, field: str) -> Polygon:
     if not isinstance(ring, (list, tuple)) or len(ring) < 4:
         raise InvalidInput(field, "a linear ring needs at least 4 positions (closed: first == last)")
     positions = []
     for i, pos in enumerate(ring):
-        if not isinstance(pos, (list, tuple)) or len(pos) < 2:
-            raise InvalidInput(f"{field}[{i}]", "a position is [lon, lat] (an altitude may follow)")
-        positions.append((pos[0], pos[1]))
-    if [_finite(v, field) for v in positions[0]] != [_finite(v, field) for v in positions[-1]]:
+        if not isinstance(pos, (list, tuple)) or not 2 <= len(pos) <= 3:
+            raise InvalidInput(f"{field}[{i}]", "a position is [lon, lat] or [lon, lat, altitude] ([x, y] m on a metric field)")
+        positions.append((_finite(pos[0], f"{field}[{i}]"), _finite(pos[1], f"{field}[{i}]")))
+    if positions[0] != positions[-1]:
         raise InvalidInput(field, "a linear ring must be closed (its first and last positions equal)")
-    return validate_polygon(field, lonlat_to_xy(frame, positions, field, many=True))
+    xy = np.asarray(positions, dtype=np.float64) if frame is None else lonlat_to_xy(frame, positions, field, many=True)
+    return validate_polygon(field, xy)
 
 
-def _polygon(frame: GeoFrame, coordinates: Any, field: str) -> Polygon:
+def _polygon(frame: GeoFrame | None, coordinates: Any, field: str) -> Named:
     if not isinstance(coordinates, (list, tuple)) or not coordinates:
         raise InvalidInput(field, "a Polygon's coordinates are a list of linear rings")
     if len(coordinates) > 1:
         raise InvalidInput(f"{field}[1]", "polygons with holes are not supported; give the water inside as a separate region")
-    return _ring(frame, coordinates[0], f"{field}[0]")
+    return f"{field}[0]", _ring(frame, coordinates[0], f"{field}[0]")
 
 
-def _geometry(frame: GeoFrame, geometry: Any, field: str) -> list[Polygon]:
+def _geometry(frame: GeoFrame | None, geometry: Any, field: str) -> list[Named]:
     if not isinstance(geometry, dict):
         raise InvalidInput(field, "must be a GeoJSON object")
     kind = geometry.get("type")
@@ -162,9 +168,72 @@ def _geometry(frame: GeoFrame, geometry: Any, field: str) -> list[Polygon]:
     raise InvalidInput(f"{field}.type", f"unsupported GeoJSON type {kind!r}; use Polygon, MultiPolygon, Feature or FeatureCollection")
 
 
-def geojson_obstacles(geojson: Any, frame: GeoFrame, field: str = "obstacles") -> tuple[Polygon, ...]:
-    """GeoJSON obstacles in lon/lat (RFC 7946 order) -> simple polygons (k, 2) m in ``frame``."""
-    return tuple(_geometry(frame, geojson, field))
+def geojson_obstacles(geojson: Any, frame: GeoFrame | None, field: str = "obstacles") -> tuple[Polygon, ...]:
+    """GeoJSON obstacles -> simple polygons (k, 2) m: lon/lat (RFC 7946 order, 0-360 wrapped) in
+    ``frame``, or metres when ``frame`` is None (a synthetic field)."""
+    return tuple(p for _, p in _geometry(frame, geojson, field))
+
+
+def _metre_polygon(ring: Any, field: str) -> Polygon:
+    if not isinstance(ring, (list, tuple)):
+        raise InvalidInput(field, "must be a list of [x, y] vertices")
+    vertices = []
+    for i, pos in enumerate(ring):
+        if not isinstance(pos, (list, tuple)) or len(pos) != 2:
+            raise InvalidInput(f"{field}[{i}]", "must be a vertex [x, y] (m)")
+        vertices.append((_finite(pos[0], f"{field}[{i}]"), _finite(pos[1], f"{field}[{i}]")))
+    return validate_polygon(field, vertices)
+
+
+def clip_to_box(poly: Polygon, box: FloatArray) -> Polygon:
+    """Sutherland-Hodgman clip of ``poly`` to the rectangle ``[x_min, x_max, y_min, y_max]``: what
+    lies beyond the workspace blocks nothing, and a vertex at 1e9 m would make rasterising its
+    edges allocate without bound."""
+    out = np.asarray(poly, dtype=np.float64)
+    for axis, limit, keep_below in ((0, box[0], False), (0, box[1], True), (1, box[2], False), (1, box[3], True)):
+        if len(out) == 0:
+            break
+        inside = out[:, axis] <= limit if keep_below else out[:, axis] >= limit
+        points: list[FloatArray] = []
+        for i in range(len(out)):
+            a, b = out[i - 1], out[i]
+            a_in, b_in = inside[i - 1], inside[i]
+            if a_in != b_in:
+                t = (limit - a[axis]) / (b[axis] - a[axis])
+                points.append(a + t * (b - a))
+            if b_in:
+                points.append(b)
+        out = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return out
+
+
+def parse_obstacles(obstacles: Any, frame: GeoFrame | None, bounds: Bounds | None = None, field: str = "obstacles") -> list[Polygon]:
+    """The one obstacle adapter: a list of metre polygons, or GeoJSON (lon/lat on a geographic
+    field, metres on a synthetic one), as validated simple polygons (k, 2) m.
+
+    With ``bounds``, each polygon is clipped to the workspace (plus a margin of 1 % of its size),
+    and one that does not reach the workspace is refused: it would block nothing, or the edge
+    cells where it was clamped.
+    """
+    if isinstance(obstacles, dict):
+        named = _geometry(frame, obstacles, field)
+    elif isinstance(obstacles, (list, tuple)):
+        named = [(f"{field}[{i}]", _metre_polygon(p, f"{field}[{i}]")) for i, p in enumerate(obstacles)]
+    else:
+        raise InvalidInput(field, "must be a list of polygons or a GeoJSON object")
+    if bounds is None:
+        return [p for _, p in named]
+    margin = 0.01 * max(bounds.width, bounds.height)
+    box = np.array([bounds.x_min - margin, bounds.x_max + margin, bounds.y_min - margin, bounds.y_max + margin])
+    out = []
+    for name, poly in named:
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        if hi[0] < bounds.x_min or lo[0] > bounds.x_max or hi[1] < bounds.y_min or lo[1] > bounds.y_max:
+            where = "lon/lat" if frame is not None else "metres"
+            raise InvalidInput(name, f"the polygon lies entirely outside the field's workspace (check its {where} and axis order)")
+        inside = bool(np.all((poly >= box[[0, 2]]) & (poly <= box[[1, 3]])))
+        out.append(poly if inside else validate_polygon(name, clip_to_box(poly, box)))
+    return out
 
 
 def field_frame(flow: FlowField) -> GeoFrame | None:

@@ -12,7 +12,10 @@ Importing this module registers the id, so researchers can plug their own learne
 Nothing else in the app imports this module, so Gymnasium is only loaded by those who want it.
 
 Observation: the position (x, y) in meters of the local frame, optionally followed by the
-locally sensed flow (u, v) in m/s (``observe_flow=True``). Actions: the 16 headings of
+locally sensed flow (u, v) in m/s at the vessel's time (``observe_flow=True``), and on a
+time-varying field by the vessel's time in s since the field's first time (``observe_time``,
+on by default there). Episodes depart at uniformly random times in ``departure_window`` (field
+s; default the field's first time); ``reset(options={"departure": t})`` fixes it. Actions: the 16 headings of
 SPEC 1. Rewards: ``energy`` or ``lan`` (SPEC 1). ``info`` carries the step's ``effort`` and
 ``blocked``. An episode terminates on reaching the goal and is truncated after the
 scenario's ``max_steps``. The dynamics are the compiled kernels of ``navigation``: the single
@@ -55,17 +58,40 @@ def _reward(reward: Reward | str) -> Reward:
     return reward if isinstance(reward, Reward) else Reward.parse(reward)
 
 
-def _observation_space(world: World, observe_flow: bool) -> spaces.Box:
-    """Position within the workspace; flow components within +-2 V_fm.
+def _window(world: World, departure_window: tuple[float, float] | None) -> tuple[float, float]:
+    """The departure window (field s), checked; a single time when none is given."""
+    lo, hi = departure_window or (world.start_time, world.start_time)
+    if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
+        raise InvalidInput("departure_window", "must be [start, end] with start <= end, both finite")
+    return float(lo), float(hi)
+
+
+def _observation_space(world: World, observe_flow: bool, times: tuple[float, float] | None) -> spaces.Box:
+    """Position within the workspace; flow components within +-2 V_fm; ``times`` the time's range (s), if observed.
 
     V_fm is the maximum over a fine sample (SPEC 1), so the true maximum may exceed it by a
     hair; twice it (the bound ``r_obs`` also uses) leaves ample room.
     """
     b = world.bounds
     flow = 2.0 * world.v_fm
-    low = [b.x_min, b.y_min] + ([-flow, -flow] if observe_flow else [])
-    high = [b.x_max, b.y_max] + ([flow, flow] if observe_flow else [])
+    low = [b.x_min, b.y_min] + ([-flow, -flow] if observe_flow else []) + ([times[0]] if times else [])
+    high = [b.x_max, b.y_max] + ([flow, flow] if observe_flow else []) + ([times[1]] if times else [])
     return spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
+
+
+def _time_range(world: World, window: tuple[float, float], observe_time: bool | None) -> tuple[float, float] | None:
+    """The observed time's range, s since the field's first time: the window plus one episode (None: not observed)."""
+    observed = (not world.flow.is_static) if observe_time is None else observe_time
+    if not observed:
+        return None
+    t0 = world.start_time
+    return window[0] - t0, window[1] - t0 + world.max_steps * world.vessel.dt
+
+
+def _departure(window: tuple[float, float], state: NDArray[np.uint64]) -> float:
+    """A departure uniform in the window, drawn from a start sampler's state (none drawn for a single time)."""
+    lo, hi = window
+    return lo if hi <= lo else lo + kernels.rng_next(state) * (hi - lo)
 
 
 def _kernel_seed(rng: np.random.Generator) -> NDArray[np.uint64]:
@@ -73,31 +99,50 @@ def _kernel_seed(rng: np.random.Generator) -> NDArray[np.uint64]:
     return kernels.seed_state(int(rng.integers(2**63)))
 
 
-def _observe(world: World, positions: FloatArray, observe_flow: bool) -> NDArray[np.float32]:
-    """(n, 2) positions -> (n, 2|4) observations."""
-    if not observe_flow:
-        return positions.astype(np.float32)
-    return np.hstack([positions, world.flow.velocity(positions)]).astype(np.float32)
+def _observe(world: World, positions: FloatArray, times: FloatArray, observe_flow: bool, observe_time: bool) -> NDArray[np.float32]:
+    """(n, 2) positions at (n,) times s -> (n, 2|3|4|5) observations."""
+    parts = [positions]
+    if observe_flow:
+        flow = world.flow
+        if flow.is_static:
+            parts.append(flow.velocity(positions))
+        else:
+            parts.append(np.vstack([flow.velocity(p[None], float(t)) for p, t in zip(positions, times, strict=True)]))
+    if observe_time:
+        parts.append((np.asarray(times, dtype=np.float64) - world.start_time)[:, None])
+    return np.hstack(parts).astype(np.float32)
 
 
 class NavigationEnv(gymnasium.Env[NDArray[Any], np.int64]):
-    """One vessel in a scenario's world (SPEC 1). ``reset(options={"start": [x, y]})`` fixes the start."""
+    """One vessel in a scenario's world (SPEC 1). ``reset(options={"start": [x, y], "departure": t})`` fixes the start and time."""
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (Gymnasium's class attribute)
 
-    def __init__(self, scenario: ScenarioLike, reward: Reward | str = Reward.ENERGY, observe_flow: bool = False) -> None:
+    def __init__(
+        self,
+        scenario: ScenarioLike,
+        reward: Reward | str = Reward.ENERGY,
+        observe_flow: bool = False,
+        observe_time: bool | None = None,
+        departure_window: tuple[float, float] | None = None,
+    ) -> None:
         self.scenario = _scenario(scenario)
         self.world = self.scenario.world
         self.reward = _reward(reward)
         self.observe_flow = observe_flow
-        self.observation_space = _observation_space(self.world, observe_flow)
+        self.window = _window(self.world, departure_window)
+        times = _time_range(self.world, self.window, observe_time)
+        self.observe_time = times is not None
+        self.observation_space = _observation_space(self.world, observe_flow, times)
         self.action_space = spaces.Discrete(N_HEADINGS)
         self.position = np.zeros(2)
         self.t = 0
+        self.departure = self.window[0]
         self._starts: NDArray[np.uint64] | None = None
 
     def _obs(self) -> NDArray[np.float32]:
-        return _observe(self.world, self.position[None], self.observe_flow)[0]
+        now = np.array([self.departure + self.t * self.world.vessel.dt])
+        return _observe(self.world, self.position[None], now, self.observe_flow, self.observe_time)[0]
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
@@ -109,7 +154,11 @@ class NavigationEnv(gymnasium.Env[NDArray[Any], np.int64]):
             self.position = start.reshape(2).copy()
         else:
             a = self.world.arrays
-            self.position = np.array(kernels.sample_start(a.obst, a.ogeom, a.params, self._starts))
+            self.position = np.array(kernels.sample_start(a, self._starts))
+        if options and "departure" in options:
+            self.departure = self.world.departure_or_default(float(options["departure"]))
+        else:
+            self.departure = _departure(self.window, self._starts)
         self.t = 0
         return self._obs(), {}
 
@@ -117,7 +166,7 @@ class NavigationEnv(gymnasium.Env[NDArray[Any], np.int64]):
         if not self.action_space.contains(action):
             raise InvalidInput("action", f"must be an integer heading in [0, {N_HEADINGS}), got {action!r}")
         here = (float(self.position[0]), float(self.position[1]))
-        x, y, reward, effort, blocked, reached, done = step_one(self.world, here, int(action), self.t, self.reward)
+        x, y, reward, effort, blocked, reached, done = step_one(self.world, here, int(action), self.t, self.reward, self.departure)
         self.position = np.array([x, y])
         self.t += 1
         info = {"effort": float(effort), "blocked": bool(blocked)}
@@ -130,12 +179,21 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
     Sub-env ``i`` behaves exactly like ``NavigationEnv`` reset with ``seed + i``: each keeps its
     own start-sampler state, so batched and single runs agree. After an episode ends, the next
     ``step`` ignores that env's action and returns its new start with reward 0 (Gymnasium's
-    ``AutoresetMode.NEXT_STEP``). ``reset(options={"starts": (n, 2)})`` fixes the starts.
+    ``AutoresetMode.NEXT_STEP``). ``reset(options={"starts": (n, 2), "departure": t})`` fixes the
+    starts (and their departure).
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
 
-    def __init__(self, num_envs: int, scenario: ScenarioLike, reward: Reward | str = Reward.ENERGY, observe_flow: bool = False) -> None:
+    def __init__(
+        self,
+        num_envs: int,
+        scenario: ScenarioLike,
+        reward: Reward | str = Reward.ENERGY,
+        observe_flow: bool = False,
+        observe_time: bool | None = None,
+        departure_window: tuple[float, float] | None = None,
+    ) -> None:
         if num_envs < 1:
             raise InvalidInput("num_envs", "must be at least 1")
         self.scenario = _scenario(scenario)
@@ -143,7 +201,10 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
         self.reward = _reward(reward)
         self.observe_flow = observe_flow
         self.num_envs = num_envs
-        self.single_observation_space = _observation_space(self.world, observe_flow)
+        self.window = _window(self.world, departure_window)
+        times = _time_range(self.world, self.window, observe_time)
+        self.observe_time = times is not None
+        self.single_observation_space = _observation_space(self.world, observe_flow, times)
         self.single_action_space = spaces.Discrete(N_HEADINGS)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -161,8 +222,12 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
         assert self._starts is not None
         a = self.world.arrays
         for n in np.flatnonzero(mask):
-            self.env.positions[n] = kernels.sample_start(a.obst, a.ogeom, a.params, self._starts[n])
+            self.env.positions[n] = kernels.sample_start(a, self._starts[n])
+            self.env.t0[n] = _departure(self.window, self._starts[n])
         self.env.t[mask] = 0
+
+    def _obs(self) -> NDArray[np.float32]:
+        return _observe(self.world, self.env.positions, self.env.now, self.observe_flow, self.observe_time)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -172,11 +237,11 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
         if options and "starts" in options:
             starts = np.asarray(options["starts"], dtype=np.float64).reshape(self.num_envs, 2)
             self.world.check_all_free("starts", starts)
-            self.env.reset(starts)
+            self.env.reset(starts, float(options.get("departure", self.window[0])))
         else:
             self._new_starts(np.ones(self.num_envs, dtype=bool))
         self._autoreset[:] = False
-        return _observe(self.world, self.env.positions, self.observe_flow), {}
+        return self._obs(), {}
 
     def step(
         self, actions: NDArray[np.int64]
@@ -199,8 +264,7 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
             "blocked": res.blocked & live,
             "_blocked": live,
         }
-        obs = _observe(self.world, self.env.positions, self.observe_flow)
-        return obs, np.where(live, res.rewards, 0.0), terminated, truncated, info
+        return self._obs(), np.where(live, res.rewards, 0.0), terminated, truncated, info
 
 
 if ENV_ID not in gymnasium.registry:

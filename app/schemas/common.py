@@ -22,8 +22,16 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+MAX_VESSEL_SPEED = 1000.0
+"""m/s: far beyond any vessel, and low enough that effort (speed squared over a route) stays finite in JSON."""
+MIN_VESSEL_SPEED = 0.001
+"""m/s: a route's time is distance / speed, so a denormal speed made it infinite (or the route empty)."""
+
+
 class VesselIn(Strict):
-    speed: PositiveFloat | None = Field(default=None, description="Ground speed m/s (default 1).")
+    speed: float | None = Field(
+        default=None, ge=MIN_VESSEL_SPEED, le=MAX_VESSEL_SPEED, allow_inf_nan=False, description="Ground speed m/s (default 1, 0.001 to 1000)."
+    )
     step_length: PositiveFloat | None = Field(default=None, description="Meters per step (default 3 % of the shorter side).")
 
 

@@ -9,7 +9,7 @@ from pydantic import BaseModel, Field
 
 from app.domain.algorithms.training import Algorithm
 from app.domain.navigation.rewards import Reward
-from app.schemas.common import LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
+from app.schemas.common import FiniteFloat, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
 from app.schemas.fields import FieldCreate
 
 
@@ -24,8 +24,20 @@ class Problem(Strict):
     vessel: VesselIn | None = None
     hyperparameters: dict[str, Any] = Field(default_factory=dict)
     goal_radius: PositiveFloat | None = None
-    max_steps: int = Field(default=200, ge=1, le=100_000)
-    episodes: int = Field(default=20_000, ge=1)
+    max_steps: int | None = Field(
+        default=None, ge=1, le=100_000, description="Default: 200, or from the data's resolution on gridded fields."
+    )
+    episodes: int | None = Field(
+        default=None,
+        ge=1,
+        description="Default: 20,000, more on large gridded fields, times time_bins for a tabular learner (the answer says).",
+    )
+    departure_window: list[str | FiniteFloat] | None = Field(
+        default=None,
+        min_length=2,
+        max_length=2,
+        description="[START, END]: training episodes depart at random times in it (ISO on geographic fields, s on metric ones)",
+    )
 
 
 class JobCreate(Problem):
@@ -56,9 +68,12 @@ class JobPublic(BaseModel):
     reward: str
     episodes: int
     seed: int
-    goal: list[float]
+    goal: list[float] = Field(description="[x, y] m in the field's frame.")
+    goal_lonlat: list[float] | None = Field(default=None, description="Geographic fields: the goal in [lon, lat] degrees.")
     obstacles: list[list[list[float]]]
     vessel: dict[str, float]
+    goal_radius: float | None
+    max_steps: int
     hyperparameters: dict[str, Any]
     status: str
     progress: Progress

@@ -1,30 +1,100 @@
-"""Route queries: a trained policy's paths, zero-shot evaluations."""
+"""Route queries and the route answer: a trained policy's paths, the planner's, zero-shot evaluations.
+
+Units (also in every answer's ``units``): effort is SPEC 1's ``kappa * integral ||v_still||^beta dt``
+with kappa = 1 and beta = 2, i.e. the time integral of the squared through-water speed, in m^2/s;
+times in seconds (and ``duration`` as ISO-8601); distances in metres (and km on geographic fields).
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
 from app.schemas.common import FiniteFloat, LonLat, Point, Strict
 
+DEPARTURE_DOC = "ISO-8601 time on a geographic field, seconds on a metric one; default: the field's first time."
+EFFORT_UNIT = "m^2/s"
+UNITS: dict[str, str] = {
+    "effort": f"{EFFORT_UNIT}: kappa * integral of ||v_still||^beta dt with kappa = 1, beta = 2 "
+    "(the time integral of the squared through-water speed)",
+    "step_effort": EFFORT_UNIT,
+    "effort_ratio": "1 (effort / the planner's effort from the same start)",
+    "time": "s",
+    "departure": "ISO-8601 (geographic fields) or s (metric fields)",
+    "arrival": "ISO-8601 (geographic fields) or s (metric fields)",
+    "beyond_data_s": "s",
+    "duration": "ISO-8601 duration",
+    "distance": "m",
+    "distance_km": "km",
+    "distance_to_goal": "m",
+    "distance_to_goal_km": "km",
+    "points": "m (local frame, x east, y north)",
+    "lonlat": "degrees (lon, lat; WGS 84)",
+}
+"""What every number of a route answer is measured in; sent with each answer."""
+STRATEGY_DOC = (
+    "The planner whose route from the same start effort_ratio is measured against: timed (the time-dependent optimum, "
+    "default), static (planned on the departure's snapshot) or replan (re-planned daily on the snapshot then)."
+)
+
 
 class PathsRequest(Strict):
     starts: list[Point] | None = Field(default=None, min_length=1, description="[[x, y], ...] m; or starts_lonlat.")
     starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
+    departure: str | FiniteFloat | None = Field(default=None, description=DEPARTURE_DOC)
+    strategy: Literal["static", "replan", "timed"] = Field(default="timed", description=STRATEGY_DOC)
 
 
 class EvaluationRequest(Strict):
     move_vortex: int = Field(ge=1, description="Vortex number (1-based) to move away from the others.")
     percent: FiniteFloat = Field(description="Shift as a percentage of its distance to the others' centroid.")
     starts: list[Point] | None = Field(default=None, min_length=1, description="Default: the field's scenario starts.")
+    starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
+
+
+class LatticeOut(BaseModel):
+    """The planner's search lattice (SPEC 2: at least 32 headings, cell at most a quarter step)."""
+
+    cell_m: float = Field(description="m on the ground between lattice nodes where they lie farthest apart.")
+    cell_per_step: float = Field(description="cell_m / vessel.step_length (SPEC 2: at most 0.25).")
+    nodes: int
+    headings: int
+    coarsened: bool = Field(description="True when the box needed more nodes than the planner holds, so the cell is over a quarter step.")
+
+
+class PathPublic(BaseModel):
+    """One route from one start. The route service builds these as plain dicts and the API encodes them
+    without re-validation (a thousand points per route); a unit test holds the dicts to this model."""
+
+    start: Point = Field(description="[x, y] m.")
+    start_lonlat: LonLat | None = Field(default=None, description="Geographic fields: [lon, lat] degrees.")
+    reached: bool = Field(description="Whether the vessel came within the goal radius.")
+    reason: str | None = Field(description='Why a route did not arrive (e.g. "max_steps (200) reached at 340 km from the goal"); null when it did.')
+    steps: int
+    effort: float = Field(description="m^2/s: the time integral of the squared through-water speed (kappa = 1, beta = 2).")
+    step_effort: list[float] = Field(description="m^2/s, one per step; they sum to effort.")
+    effort_ratio: float | None = Field(description="effort / the planner's effort from the same start; null if the route did not arrive.")
+    time: float = Field(description="s.")
+    departure: str | float = Field(description="When the route leaves: ISO-8601 on geographic fields, s on metric ones.")
+    arrival: str | float = Field(description="When it ends (departure + time): ISO-8601 on geographic fields, s on metric ones.")
+    beyond_data_s: float = Field(description="s of the voyage past the field's last snapshot (the flow is held at the last one there).")
+    duration: str = Field(description="time as an ISO-8601 duration, e.g. PT2M30S.")
+    distance: float = Field(description="m sailed (blocked steps excluded).")
+    distance_km: float | None = Field(default=None, description="Geographic fields: distance in km.")
+    distance_to_goal: float = Field(description="m from the route's last point to the goal.")
+    distance_to_goal_km: float | None = Field(default=None, description="Geographic fields: distance_to_goal in km.")
+    points: list[Point] = Field(description="[[x, y], ...] m, the start first.")
+    lonlat: list[LonLat] | None = Field(default=None, description="Geographic fields: points in [lon, lat] degrees.")
+    lattice: LatticeOut | None = Field(
+        default=None, description="The static planner's routes (static fields): the lattice it searched. Absent from the time-dependent planner's."
+    )
 
 
 class PathsOut(BaseModel):
-    """Per start: start, reached, steps, effort, time s, distance m, effort_ratio, points [[x, y]] m, and on
-    geographic fields lonlat [[lon, lat]] and start_lonlat."""
-
-    paths: list[dict[str, Any]]
+    units: dict[str, str] = Field(default_factory=lambda: dict(UNITS), description="The unit of each number in a route.")
+    strategy: Literal["static", "replan", "timed"] | None = Field(default=None, description="Job paths: the reference of effort_ratio; /plan: the planner that made the routes (see the request).")
+    paths: list[PathPublic]
 
 
 class EvaluationOut(PathsOut):

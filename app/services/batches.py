@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import uuid
 from collections import Counter
 from typing import Any
@@ -12,11 +13,13 @@ from sqlalchemy.orm import Session
 
 from app.domain.algorithms.training import Algorithm
 from app.domain.errors import InvalidInput
-from app.domain.experiments import seed_statistics
+from app.domain.experiments import mean_ci95, seed_statistics
 from app.schemas.jobs import BatchCreate
+from app.schemas.paths import EFFORT_UNIT
 from app.services.cache import BuildOnceLRU
 from app.services.errors import NotFound
-from app.services.jobs import check_training, job_public, job_returns, new_job
+from app.services.jobs import check_training, inline_field, job_public, job_returns, new_job
+from app.services.paths import RouteService
 from app.services.problems import resolve_field, resolve_problem
 from app.settings import Settings
 from app.storage.models import BatchRecord, JobRecord, JobStatus
@@ -47,15 +50,15 @@ def submit_batch(session: Session, settings: Settings, body: BatchCreate) -> tup
     for algorithm in algorithms:
         per_algorithm[algorithm] = body.model_copy(update={"hyperparameters": hyperparameters_for(body, algorithm)})
         check_training(settings, algorithm, per_algorithm[algorithm])
-    field = resolve_field(session, body.field_id, None if body.field is None else body.field.model_dump(exclude_none=True))
-    problem = resolve_problem(session, field, body)
+    problem = resolve_problem(session, resolve_field(session, body.field_id, inline_field(body)), body)
+    field = problem.field.store(session)  # the writes start here, in the caller's transaction
     batch = BatchRecord(
         id=uuid.uuid4().hex, field_id=field.id, spec=body.model_dump(mode="json", exclude={"field"}) | {"field_id": field.id}
     )
     session.add(batch)
     session.flush()
     jobs = [
-        new_job(field, per_algorithm[algorithm], problem.spec, algorithm, reward, seed, batch.id)
+        new_job(field, per_algorithm[algorithm], problem, algorithm, reward, seed, settings.max_episodes, batch.id)
         for algorithm in algorithms
         for reward in rewards
         for seed in range(body.seeds)
@@ -84,24 +87,70 @@ def batch_status(statuses: list[str]) -> str:
     return JobStatus.QUEUED.value if all(s == JobStatus.QUEUED.value for s in statuses) else JobStatus.RUNNING.value
 
 
-def get_batch(session: Session, batch_id: str) -> dict[str, Any]:
+def _over_seeds(per_seed: list[float]) -> dict[str, Any] | None:
+    """Mean and 95 % CI of one route metric over the seeds where it is defined (None where no seed has it)."""
+    finite = [v for v in per_seed if math.isfinite(v)]
+    if not finite:
+        return None
+    mean, std, low, high = mean_ci95(finite)
+    return {"n_seeds": len(finite), "mean": mean, "std": std, "ci95": [low, high], "per_seed": [v if math.isfinite(v) else None for v in per_seed]}
+
+
+def route_statistics(routes: RouteService, job_ids: list[str]) -> dict[str, Any]:
+    """Per seed, the greedy routes from the field's default starts; over seeds, mean and 95 % CI of the
+    effort (m^2/s) and effort_ratio of the routes that arrived, and of the goal rate (arrived / starts).
+
+    Energy and ``lan`` groups have returns on different scales; these are what compares them.
+    """
+    effort, ratio, goal_rate = [], [], []
+    n_starts = 0
+    for job_id in job_ids:
+        ctx = routes.job_context(job_id)
+        if not ctx.default_starts:
+            return {"routes": None}
+        paths, _ = routes.job_paths(job_id, [list(s) for s in ctx.default_starts])
+        n_starts = len(paths)
+        arrived = [p for p in paths if p["reached"]]
+        ratios = [p["effort_ratio"] for p in arrived if p["effort_ratio"] is not None]
+        effort.append(float(np.mean([p["effort"] for p in arrived])) if arrived else math.nan)
+        ratio.append(float(np.mean(ratios)) if ratios else math.nan)
+        goal_rate.append(len(arrived) / len(paths))
+    return {
+        "routes": {
+            "starts": n_starts,
+            "effort": _over_seeds(effort),
+            "effort_ratio": _over_seeds(ratio),
+            "goal_rate": _over_seeds(goal_rate),
+            "units": {"effort": EFFORT_UNIT, "effort_ratio": "1", "goal_rate": "fraction of the starts reached"},
+        }
+    }
+
+
+def get_batch(session: Session, batch_id: str, routes: RouteService) -> dict[str, Any]:
     batch = session.get(BatchRecord, batch_id)
     if batch is None:
         raise NotFound("batch", batch_id)
     jobs = list(session.scalars(select(JobRecord).where(JobRecord.batch_id == batch_id).order_by(JobRecord.created_at, JobRecord.id)))
-    statistics = []
+    statistics: list[dict[str, Any]] = []
+    seeds: list[list[str]] = []
     groups: dict[tuple[str, str], list[JobRecord]] = {}
     for job in jobs:
         groups.setdefault((job.algorithm, job.reward), []).append(job)
     for (algorithm, reward), members in groups.items():
         if all(j.status == JobStatus.SUCCEEDED.value for j in members):
-            returns = [_stored_returns(session, j) for j in sorted(members, key=lambda j: j.seed)]
+            members = sorted(members, key=lambda j: j.seed)
+            returns = [_stored_returns(session, j) for j in members]
             statistics.append({"algorithm": algorithm, "reward": reward, **seed_statistics(returns).to_dict()})
+            seeds.append([j.id for j in members])
     statuses = [j.status for j in jobs]
-    return {
+    answer = {
         "id": batch.id,
         "status": batch_status(statuses),
         "counts": dict(Counter(statuses)),
         "jobs": [job_public(j) for j in jobs],
         "statistics": statistics,
     }
+    session.close()  # end the read before routing: on SQLite a transaction holds the lock the route service needs
+    for group, job_ids in zip(statistics, seeds, strict=True):
+        group.update(route_statistics(routes, job_ids))
+    return answer

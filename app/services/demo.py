@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.domain.algorithms.training import Algorithm
 from app.schemas.jobs import JobCreate
-from app.services.fields import create_field
+from app.services.fields import find_field, prepare_field, store_field
 from app.services.jobs import submit_job
 from app.settings import Settings
-from app.storage.models import FieldRecord
+from app.storage.models import JobRecord
 
 EXP1 = {
     "source": "lamb",
@@ -27,15 +28,23 @@ EXP1_GOAL = (110.0, 90.0)
 DEMO_EPISODES = 20_000
 
 
-def ensure_demo(session: Session, settings: Settings) -> FieldRecord:
-    """Create the Exp 1 field if missing; when newly created, queue a Q-learning job on it (if enabled)."""
-    field, created = create_field(session, dict(EXP1))
-    if created and settings.demo_job:
-        body = {
-            "field_id": field.id,
-            "goal": EXP1_GOAL,
-            "algorithm": Algorithm.QLEARNING,
-            "episodes": min(DEMO_EPISODES, settings.max_episodes),
-        }
-        submit_job(session, settings, JobCreate.model_validate(body))
-    return field
+def ensure_demo(session: Session, settings: Settings) -> None:
+    """The Exp 1 field and, if enabled, its Q-learning job, added together (the caller commits).
+
+    A database that has the field but no job on it (a start with the demo job off, or one whose
+    start failed before the job was stored) gets the job now."""
+    prepared = prepare_field(dict(EXP1))
+    field = find_field(session, prepared.spec_hash)
+    if not settings.demo_job:
+        if field is None:
+            store_field(session, prepared, dict(EXP1))
+        return
+    if field is not None and session.scalar(select(JobRecord.id).where(JobRecord.field_id == field.id).limit(1)) is not None:
+        return
+    body = {
+        **({"field_id": field.id} if field is not None else {"field": EXP1}),
+        "goal": EXP1_GOAL,
+        "algorithm": Algorithm.QLEARNING,
+        "episodes": min(DEMO_EPISODES, settings.max_episodes),
+    }
+    submit_job(session, settings, JobCreate.model_validate(body))

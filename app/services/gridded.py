@@ -20,10 +20,12 @@ from app.domain.cmems import CmemsRequest, load_cmems_field
 from app.domain.cmems_errors import CREDENTIALS_INVALID, CREDENTIALS_MISSING, ServiceUnavailable
 from app.domain.errors import InvalidInput
 from app.domain.fields.base import FlowField
+from app.services import heap
 from app.services.fields import find_field, store_field
 from app.services.sources import CmemsSource, NetcdfSource, PreparedField, spec_hash
 from app.settings import Settings
 from app.storage.blobs import get_blob, put_blob
+from app.storage.db import end_read
 from app.storage.models import FieldRecord, SnapshotRecord
 
 NETCDF_MEDIA_TYPE = "application/x-netcdf"
@@ -43,7 +45,10 @@ def create_upload_field(session: Session, settings: Settings, request: dict[str,
     existing = find_field(session, spec_hash(spec))
     if existing is not None:
         return existing, False
-    return store_field(session, NETCDF.build(spec, data, settings.max_field_cells), request)
+    end_read(session)  # before importing (on SQLite a transaction holds the write lock)
+    prepared = NETCDF.build(spec, data, settings.max_field_cells)
+    heap.trim()  # the import's decoded variables and regridding buffers are free now
+    return store_field(session, prepared, request)
 
 
 def _snapshot_field(session: Session, settings: Settings, request: CmemsRequest, spec: dict[str, Any]) -> tuple[PreparedField, str]:
@@ -51,9 +56,10 @@ def _snapshot_field(session: Session, settings: Settings, request: CmemsRequest,
     snapshot = session.get(SnapshotRecord, request.cache_key)
     if snapshot is not None:
         data = get_blob(session, snapshot.blob_id)
+        end_read(session)  # before importing
         return PreparedField(CMEMS.name, spec, CMEMS.load(spec, data), data), snapshot.blob_id
     # End the read transaction before a download that may take minutes (on SQLite it holds the write lock).
-    session.commit()
+    end_read(session)
     password = settings.cmems_password.get_secret_value() if settings.cmems_password else None
     try:
         imported, path = load_cmems_field(
@@ -70,6 +76,7 @@ def _snapshot_field(session: Session, settings: Settings, request: CmemsRequest,
             raise ServiceUnavailable(exc.code, f"{exc.message}; {SERVICE_CREDENTIALS_HELP}", exc.retry_after) from exc
         raise
     data = path.read_bytes()
+    heap.trim()
     key = request.key_fields()
     try:
         with session.begin_nested():

@@ -9,20 +9,26 @@ import uuid
 from typing import Any
 
 import numpy as np
-from sqlalchemy import func, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, object_session
 
 from app.domain.algorithms.progress import smooth
-from app.domain.algorithms.training import Algorithm, make_config
+from app.domain.algorithms.timed import check_window
+from app.domain.algorithms.training import Algorithm, default_episodes, make_config
 from app.domain.errors import InvalidInput
+from app.domain.experiments import parse_departure
+from app.domain.fields.base import FlowField
+from app.domain.fields.projection import GeoFrame
 from app.domain.navigation.rewards import Reward
 from app.schemas.jobs import JobCreate, Problem
 from app.services.errors import NotFound
 from app.services.limits import check_obstacles, check_state_grid
 from app.services.problems import resolve_field, resolve_problem
 from app.settings import Settings
+from app.storage import queue
 from app.storage.blobs import get_blob
-from app.storage.models import FieldRecord, JobRecord, JobStatus, utcnow
+from app.storage.db import end_read
+from app.storage.models import FieldRecord, JobRecord, JobStatus
 
 MAX_CURVE_POINTS = 2000
 
@@ -32,46 +38,71 @@ def finite(value: float | None) -> float | None:
     return value if value is not None and math.isfinite(value) else None
 
 
+MAX_HYPERPARAMETER = 10**15
+"""Integers beyond this are no sensible hyperparameter and overflow floats and numba's int64."""
+
+
 def check_training(settings: Settings, algorithm: Algorithm, body: Problem) -> dict[str, Any]:
     """Episodes within the cap and hyperparameters known to ``algorithm``; returns the overrides."""
-    if body.episodes > settings.max_episodes:
+    if body.episodes is not None and body.episodes > settings.max_episodes:
         raise InvalidInput("episodes", f"at most {settings.max_episodes} episodes (FLOWROUTE_MAX_EPISODES), got {body.episodes}")
     check_obstacles(settings, body.obstacles)
     check_state_grid(settings, body.hyperparameters)
     for key, value in body.hyperparameters.items():
         if isinstance(value, float) and not math.isfinite(value):
             raise InvalidInput(f"hyperparameters.{key}", "must be a finite number")
+        if isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_HYPERPARAMETER:
+            raise InvalidInput(f"hyperparameters.{key}", f"must be at most {MAX_HYPERPARAMETER:.0e} in size")
     make_config(algorithm, body.hyperparameters)
     return dict(body.hyperparameters)
 
 
+def departure_window(raw: list[Any] | None, flow: FlowField) -> tuple[float, float] | None:
+    """A job's ``departure_window`` in field seconds (the worker trains with it); errors name the field."""
+    if not raw:
+        return None
+    lo, hi = (parse_departure(v, flow, "departure_window") for v in raw)
+    return check_window((lo, hi))
+
+
 def new_job(
-    field: FieldRecord, body: Problem, problem_spec: Any, algorithm: Algorithm, reward: Reward, seed: int, batch_id: str | None = None
+    field: FieldRecord, body: Problem, problem: Any, algorithm: Algorithm, reward: Reward, seed: int, max_episodes: int, batch_id: str | None = None
 ) -> JobRecord:
+    """The queued row, with every default resolved (episodes, tabular grid, step, max_steps) so the answer shows it;
+    default episodes stay within ``max_episodes`` (FLOWROUTE_MAX_EPISODES), as given ones must."""
+    problem_spec = problem.spec
+    defaults = problem.defaults
+    hyperparameters = {**defaults.tabular(), **body.hyperparameters} if algorithm.is_tabular else dict(body.hyperparameters)
+    episodes = min(default_episodes(algorithm, defaults.episodes, hyperparameters), max_episodes)
     return JobRecord(
         id=uuid.uuid4().hex,
         field_id=field.id,
         batch_id=batch_id,
         algorithm=algorithm.value,
         reward=reward.value,
-        episodes=body.episodes,
+        episodes=episodes if body.episodes is None else body.episodes,
         seed=seed,
         goal=list(problem_spec.goal),
         obstacles=problem_spec.obstacles_list(),
         vessel=problem_spec.vessel_dict(),
-        hyperparameters=dict(body.hyperparameters),
+        hyperparameters={**hyperparameters, **({"departure_window": body.departure_window} if body.departure_window else {})},
         goal_radius=problem_spec.goal_radius,
         max_steps=problem_spec.max_steps,
         status=JobStatus.QUEUED.value,
     )
 
 
+def inline_field(body: Problem) -> dict[str, Any] | None:
+    return None if body.field is None else body.field.model_dump(exclude_none=True)
+
+
 def submit_job(session: Session, settings: Settings, body: JobCreate) -> JobRecord:
-    """Validate everything a worker would trip on, then add the queued job (the caller commits)."""
+    """Validate everything a worker would trip on (reads end before any computing), then add the
+    queued job and its inline field, if any: one transaction, which the caller commits."""
     check_training(settings, body.algorithm, body)
-    field = resolve_field(session, body.field_id, None if body.field is None else body.field.model_dump(exclude_none=True))
-    problem = resolve_problem(session, field, body)
-    job = new_job(field, body, problem.spec, body.algorithm, body.reward, body.seed)
+    problem = resolve_problem(session, resolve_field(session, body.field_id, inline_field(body)), body)
+    departure_window(body.departure_window, problem.flow)
+    job = new_job(problem.field.store(session), body, problem, body.algorithm, body.reward, body.seed, settings.max_episodes)
     session.add(job)
     session.flush()
     return job
@@ -102,16 +133,9 @@ def list_jobs(
 
 
 def request_cancel(session: Session, job_id: str) -> JobRecord:
-    """Cancel a queued job at once; flag a running one for its worker. Finished jobs are left as they are."""
+    """Cancel a queued job at once; flag a running one for its worker (``queue.cancel``). Finished jobs are left as they are."""
     job = get_job(session, job_id)
-    session.execute(
-        update(JobRecord)
-        .where(JobRecord.id == job_id, JobRecord.status == JobStatus.QUEUED.value)
-        .values(status=JobStatus.CANCELLED.value, cancel_requested=True, finished_at=utcnow(), error="cancelled before it started")
-    )
-    session.execute(
-        update(JobRecord).where(JobRecord.id == job_id, JobRecord.status == JobStatus.RUNNING.value).values(cancel_requested=True)
-    )
+    queue.cancel(session, [job_id])
     session.refresh(job)
     return job
 
@@ -122,10 +146,20 @@ def wait_until_stopped(session: Session, job_id: str, timeout: float) -> JobReco
     while True:
         job = get_job(session, job_id)
         session.refresh(job)
-        session.commit()  # never hold a transaction while waiting: on SQLite it would block the worker
+        end_read(session)  # never hold a transaction while waiting: on SQLite it would block the worker
         if JobStatus(job.status).is_terminal or time.monotonic() >= deadline:
             return job
         time.sleep(0.1)
+
+
+def goal_lonlat(job: JobRecord) -> list[float] | None:
+    """The job's goal in [lon, lat] degrees on a geographic field (the user gave it so), else None."""
+    session = object_session(job)
+    field = session.get(FieldRecord, job.field_id) if session is not None else None  # the identity map: one read per field
+    if field is None or field.geo is None:
+        return None
+    frame = GeoFrame(float(field.geo["lon0"]), float(field.geo["lat0"]))
+    return [round(float(c), 6) for c in frame.to_lonlat(np.asarray([job.goal], dtype=np.float64))[0]]
 
 
 def job_public(job: JobRecord) -> dict[str, Any]:
@@ -138,8 +172,11 @@ def job_public(job: JobRecord) -> dict[str, Any]:
         "episodes": job.episodes,
         "seed": job.seed,
         "goal": job.goal,
+        "goal_lonlat": goal_lonlat(job),
         "obstacles": job.obstacles,
         "vessel": job.vessel,
+        "goal_radius": job.goal_radius,
+        "max_steps": job.max_steps,
         "hyperparameters": job.hyperparameters,
         "status": job.status,
         "progress": {

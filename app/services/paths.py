@@ -8,7 +8,8 @@ problem, and each start's finished route.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import zipfile
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -16,26 +17,47 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.domain.algorithms.planner import Planner
 from app.domain.algorithms.policy import AnyPolicy, policy_from_bytes
+from app.domain.algorithms.strategies import Strategy, plan_routes, scored_plan
 from app.domain.errors import InvalidInput
-from app.domain.experiments import Scenario, attach_effort_ratios, perturb_vortex
+from app.domain.experiments import Scenario, attach_effort_ratios, parse_departure, perturb_vortex
 from app.domain.fields.lamb import LambField
 from app.domain.fields.projection import GeoFrame
 from app.domain.geo import xy_to_lonlat
 from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.world import World
 from app.schemas.fields import PlanRequest
+from app.services import heap
 from app.services.cache import BuildOnceLRU
 from app.services.errors import Conflict
 from app.services.fields import flow_of, get_field
 from app.services.jobs import get_job
-from app.services.problems import check_starts, metric_points, resolve_problem, world_for
+from app.services.limits import check_planner_work, check_route_points
+from app.services.problems import check_starts, metric_points, resolve_field, resolve_problem, world_for
 from app.services.sources import geo_frame
 from app.services.worlds import WorldSpec
+from app.settings import Settings
 from app.storage.blobs import get_blob
 from app.storage.models import JobRecord, JobStatus
 
 RESULT_CACHE_SIZE = 50_000
+POINT_BYTES = 200
+"""Estimated memory of one cached route point: numpy coordinates, the JSON-ready lists and lon/lat."""
 Start = tuple[float, float]
+
+
+PLANNER_CACHE_BYTES = 256 * 1024 * 1024
+"""Memory for built planners: a fine step's search keeps about 7 MB, so a count alone (``cache_size``) let 64 of them hold 450 MB."""
+
+
+def planner_bytes(planner: Planner) -> int:
+    """Estimated memory of a built planner: its search keeps 13 bytes a lattice node (cost, successor, free)."""
+    return 1000 + 13 * planner.nx * planner.ny
+
+
+def path_bytes(path: PathResult | dict[str, Any]) -> int:
+    """Estimated memory of a cached route (its points dominate)."""
+    points = path.points if isinstance(path, PathResult) else path["points"]
+    return 1000 + POINT_BYTES * len(points)
 
 
 @dataclass(frozen=True)
@@ -68,25 +90,59 @@ def world_spec_of(job: JobRecord) -> WorldSpec:
     )
 
 
-def with_lonlat(path: dict[str, Any], geo: GeoFrame | None) -> dict[str, Any]:
-    """Add ``lonlat`` (every point) and ``start_lonlat`` on a geographic field."""
-    if geo is not None and path["points"]:
-        path["lonlat"] = np.round(xy_to_lonlat(geo, np.asarray(path["points"], dtype=np.float64)), 6).tolist()
-        path["start_lonlat"] = np.round(xy_to_lonlat(geo, np.asarray([path["start"]], dtype=np.float64))[0], 6).tolist()
-    return path
+def iso_duration(seconds: float) -> str:
+    """ISO-8601 duration of a route: ``PT2M30S``, ``P3DT4H``."""
+    rest = max(float(seconds), 0.0)
+    days, rest = divmod(rest, 86400.0)
+    hours, rest = divmod(rest, 3600.0)
+    minutes, rest = divmod(rest, 60.0)
+    clock = (f"{int(hours)}H" if hours else "") + (f"{int(minutes)}M" if minutes else "")
+    clock += f"{rest:.6g}S" if rest or not (days or clock) else ""
+    return "P" + (f"{int(days)}D" if days else "") + ("T" + clock if clock else "")
+
+
+def _distance_text(metres: float, geographic: bool) -> str:
+    return f"{metres / 1000:.4g} km" if geographic or metres >= 10_000 else f"{metres:.4g} m"
+
+
+def route_public(path: PathResult, world: World, geo: GeoFrame | None, planned: bool = False) -> dict[str, Any]:
+    """A route as ``PathPublic`` (app/schemas/paths.py) says: units stated, per-step effort, lon/lat on
+    geographic fields, and for a route that did not arrive ``effort_ratio: null`` and the reason."""
+    out = path.to_dict()
+    points = np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
+    out["step_effort"] = np.round(world.step_efforts(points, path.departure), 6).tolist()
+    out["duration"] = iso_duration(path.time)
+    end = points[-1] if len(points) else np.asarray(path.start, dtype=np.float64)
+    to_goal = float(world.ground_lengths(np.vstack([end, np.asarray(world.goal, dtype=np.float64)]))[0])
+    out["distance_to_goal"] = round(to_goal, 6)
+    if path.reached:
+        out["reason"] = None
+    else:  # effort_ratio is None already (attach_effort_ratios)
+        where = f"{_distance_text(to_goal, geo is not None)} from the goal"
+        out["reason"] = f"the planner found no free route; it stops {where}" if planned else f"max_steps ({world.max_steps}) reached at {where}"
+    if geo is not None:
+        out["distance_km"] = round(path.distance / 1000.0, 6)
+        out["distance_to_goal_km"] = round(to_goal / 1000.0, 6)
+        if len(points):
+            out["lonlat"] = np.round(xy_to_lonlat(geo, points), 6).tolist()
+        out["start_lonlat"] = np.round(xy_to_lonlat(geo, np.asarray([path.start], dtype=np.float64))[0], 6).tolist()
+    return out
 
 
 class RouteService:
     """Per-process caches and the three route use-cases."""
 
-    def __init__(self, sessions: sessionmaker[Session], cache_size: int, max_starts: int) -> None:
+    def __init__(self, sessions: sessionmaker[Session], settings: Settings) -> None:
         self.sessions = sessions
         """Opened only to load a job's context: a warm query never touches the database."""
-        self.max_starts = max_starts
-        self._jobs: BuildOnceLRU[JobContext] = BuildOnceLRU(cache_size)
-        self._planners: BuildOnceLRU[Planner] = BuildOnceLRU(cache_size)
-        self._planned: BuildOnceLRU[PathResult] = BuildOnceLRU(RESULT_CACHE_SIZE)
-        self._rolled: BuildOnceLRU[dict[str, Any]] = BuildOnceLRU(RESULT_CACHE_SIZE)
+        self.max_starts = settings.max_starts
+        self.max_plan_work = settings.max_plan_work
+        self.max_route_points = settings.max_route_points
+        self._jobs: BuildOnceLRU[JobContext] = BuildOnceLRU(settings.cache_size)
+        self._planners: BuildOnceLRU[Planner] = BuildOnceLRU(settings.cache_size, planner_bytes, PLANNER_CACHE_BYTES)
+        half = settings.route_cache_bytes // 2
+        self._planned: BuildOnceLRU[PathResult] = BuildOnceLRU(RESULT_CACHE_SIZE, path_bytes, half)
+        self._rolled: BuildOnceLRU[dict[str, Any]] = BuildOnceLRU(RESULT_CACHE_SIZE, path_bytes, half)
 
     def job_context(self, job_id: str) -> JobContext:
         """The routing context of a succeeded job (404 unknown, 409 not succeeded)."""
@@ -103,26 +159,56 @@ class RouteService:
                 flow = flow_of(session, field)
                 spec = world_spec_of(job)
                 starts = tuple((float(x), float(y)) for x, y in field.spec.get("starts", []))
-                policy = policy_from_bytes(get_blob(session, job.policy_blob_id))
+                try:
+                    policy = policy_from_bytes(get_blob(session, job.policy_blob_id))
+                except (InvalidInput, zipfile.BadZipFile, EOFError, TypeError, IndexError) as exc:
+                    # A damaged blob: the job cannot answer, the request was fine.
+                    raise Conflict(f"job {job_id}'s stored policy cannot be read ({type(exc).__name__}); train it again") from None
             return JobContext(job.id, job.algorithm, field.id, spec, world_for(field.id, flow, spec), policy, geo_frame(flow), starts)
 
         return self._jobs.get(job_id, build)
 
-    def is_warm(self, job_id: str) -> bool:
-        """Whether ``job_paths`` would only compute routes: the job's context and its planner are loaded."""
+    def is_warm(self, job_id: str, starts: int, inline_points: int) -> bool:
+        """Whether ``job_paths`` would only compute at most ``inline_points`` route points: the job's
+        context and its planner are loaded, and starts x max_steps is small."""
         ctx = self._jobs.peek(job_id)
-        return ctx is not None and self._planners.peek(planner_key(ctx.field_id, ctx.spec)) is not None
+        return (
+            ctx is not None
+            and starts * ctx.spec.max_steps <= inline_points
+            and self._planners.peek(planner_key(ctx.field_id, ctx.spec)) is not None
+        )
 
     def _planner(self, key: Any, world: World) -> Planner:
-        """One planner per navigation problem, its search built once (concurrent requests wait for it)."""
-        return self._planners.get(key, lambda: Planner(world).prepare())
+        """One planner per navigation problem, its search built once (concurrent requests wait for it),
+        refused up front when its estimated build cost is over ``max_plan_work``."""
 
-    def _planned_routes(self, key: Any, world: World, starts: list[Start]) -> list[PathResult]:
+        def build() -> Planner:
+            planner = Planner(world)
+            check_planner_work(self.max_plan_work, planner)
+            planner.prepare()
+            heap.trim()  # the search's queues and node arrays are free now; its result stays cached
+            return planner
+
+        return self._planners.get(key, build)
+
+    def _planned_routes(
+        self, key: Any, world: World, starts: list[Start], departure: float | None = None, strategy: Strategy = Strategy.TIMED
+    ) -> list[PathResult]:
+        """The reference routes (``timed``, or another strategy) for a departure; a static field's come from one cached search."""
+        if not world.flow.is_static:
+            key = (key, strategy.value, departure)
+        check_route_points(self.max_route_points, len(starts), world.max_steps)
         missing = [s for s in dict.fromkeys(starts) if self._planned.peek((key, s)) is None]
         if missing:
-            for start, path in zip(missing, self._planner(key, world).routes(np.array(missing)), strict=True):
+            if world.flow.is_static:
+                routes = self._planner(key, world).routes(np.array(missing))
+            else:
+                routes = plan_routes(world, np.array(missing), strategy, departure)
+            for start, path in zip(missing, routes, strict=True):
                 self._planned.put((key, start), path)
-        return [self._lookup(self._planned, (key, s)) for s in starts]
+        t0 = world.departure_or_default(departure)
+        paths = [self._lookup(self._planned, (key, s)) for s in starts]
+        return [scored_plan(world, replace(p), t0) if world.flow.is_static else p for p in paths]
 
     @staticmethod
     def _lookup(cache: BuildOnceLRU[Any], key: Any) -> Any:
@@ -131,44 +217,64 @@ class RouteService:
         return value
 
     def _policy_routes(
-        self, key: Any, planner_key: Any, world: World, policy: AnyPolicy, geo: GeoFrame | None, starts: list[Start]
+        self,
+        key: Any,
+        planner_key: Any,
+        world: World,
+        policy: AnyPolicy,
+        geo: GeoFrame | None,
+        starts: list[Start],
+        departure: float | None = None,
+        strategy: Strategy = Strategy.TIMED,
     ) -> list[dict[str, Any]]:
+        check_route_points(self.max_route_points, len(starts), world.max_steps)
+        key = (key, departure, strategy.value)
         missing = [s for s in dict.fromkeys(starts) if self._rolled.peek((key, s)) is None]
         if missing:
-            paths = attach_effort_ratios(rollout(world, policy, np.array(missing)), self._planned_routes(planner_key, world, missing))
+            rolled = rollout(world, policy, np.array(missing), departure)
+            paths = attach_effort_ratios(rolled, self._planned_routes(planner_key, world, missing, departure, strategy))
             for start, path in zip(missing, paths, strict=True):
-                self._rolled.put((key, start), with_lonlat(path.to_dict(), geo))
+                self._rolled.put((key, start), route_public(path, world, geo))
         return [self._lookup(self._rolled, (key, s)) for s in starts]
 
-    def job_paths(self, job_id: str, starts: Any, starts_lonlat: Any = None) -> tuple[list[dict[str, Any]], str]:
-        """Greedy routes of the job's policy from each start (m, or lon/lat), with effort_ratio vs the planner,
-        and the job's algorithm."""
+    def job_paths(
+        self, job_id: str, starts: Any, starts_lonlat: Any = None, departure: Any = None, strategy: str = Strategy.TIMED.value
+    ) -> tuple[list[dict[str, Any]], str]:
+        """Greedy routes of the job's policy from each start (m, or lon/lat) leaving at ``departure``, with
+        effort_ratio vs the ``strategy`` planner's route (the time-dependent one by default), and the job's algorithm."""
+        reference = Strategy.parse(strategy)
         ctx = self.job_context(job_id)
         starts, where = metric_points(ctx.geo, starts, starts_lonlat, "starts", many=True)
-        check_starts(ctx.world, starts, self.max_starts, where)
+        check_starts(ctx.world, starts, self.max_starts, where, ctx.geo)
         points = [(float(x), float(y)) for x, y in starts]
-        return self._policy_routes(("job", ctx.job_id), planner_key(ctx.field_id, ctx.spec), ctx.world, ctx.policy, ctx.geo, points), ctx.algorithm
+        t0 = None if departure is None else parse_departure(departure, ctx.world.flow)
+        pkey = planner_key(ctx.field_id, ctx.spec)
+        return self._policy_routes(("job", ctx.job_id), pkey, ctx.world, ctx.policy, ctx.geo, points, t0, reference), ctx.algorithm
 
     def field_plan(self, session: Session, field_id: str, body: PlanRequest) -> list[dict[str, Any]]:
         """The planner's minimum-effort routes (effort_ratio 1) on a stored field."""
-        problem = resolve_problem(session, get_field(session, field_id), body)
-        session.close()  # end the read before computing: on SQLite a transaction holds the database lock
+        problem = resolve_problem(session, resolve_field(session, field_id, None), body)  # its read ends before computing
         geo = geo_frame(problem.flow)
         starts, where = metric_points(geo, body.starts, body.starts_lonlat, "starts", many=True)
-        check_starts(problem.world, starts, self.max_starts, where)
+        check_starts(problem.world, starts, self.max_starts, where, geo)
         points = [(float(x), float(y)) for x, y in starts]
-        routes = self._planned_routes(planner_key(field_id, problem.spec), problem.world, points)
-        return [with_lonlat(p.to_dict(), geo) for p in routes]
+        t0 = None if body.departure is None else parse_departure(body.departure, problem.flow)
+        routes = self._planned_routes(planner_key(field_id, problem.spec), problem.world, points, t0, Strategy.parse(body.strategy))
+        return [route_public(p, problem.world, geo, planned=True) for p in routes]
 
     def evaluate(
-        self, job_id: str, move_vortex: int, percent: float, starts: list[Start] | None
+        self, job_id: str, move_vortex: int, percent: float, starts: Any, starts_lonlat: Any = None
     ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-        """Zero-shot: the job's frozen policy on its field with vortex ``move_vortex`` moved by ``percent`` %."""
+        """Zero-shot: the job's frozen policy on its field with vortex ``move_vortex`` moved by ``percent`` %
+        (from ``starts`` m, ``starts_lonlat``, or the field's default starts)."""
         ctx = self.job_context(job_id)
-        if starts is None:
+        where = "starts"
+        if starts is None and starts_lonlat is None:
             if not ctx.default_starts:
                 raise InvalidInput("starts", "required: the job's field has no default starts")
             starts = list(ctx.default_starts)
+        else:
+            starts, where = metric_points(ctx.geo, starts, starts_lonlat, "starts", many=True)
         base = ctx.world
         scenario = Scenario(
             "evaluation",
@@ -184,12 +290,15 @@ class RouteService:
         assert isinstance(moved, LambField)
         key = ("perturbed", ctx.field_id, ctx.spec, move_vortex, float(percent))
         world = world_for(f"{ctx.field_id}:v{move_vortex}:{float(percent)!r}", moved, ctx.spec)
-        check_starts(world, starts, self.max_starts)
+        check_starts(world, starts, self.max_starts, where, ctx.geo)
         points = [(float(x), float(y)) for x, y in starts]
         paths = self._policy_routes(("eval", ctx.job_id, move_vortex, float(percent)), key, world, ctx.policy, ctx.geo, points)
         field = {
             "source": "lamb",
             "bounds": moved.bounds.to_dict(),
-            "vortices": [{"x": v.x, "y": v.y, "delta": v.delta, "gamma": v.gamma} for v in moved.vortices],
+            "vortices": [
+                {"x": v.x, "y": v.y, "delta": v.delta, "gamma": v.gamma, **({"drift": [v.drift_u, v.drift_v]} if v.drift_u or v.drift_v else {})}
+                for v in moved.vortices
+            ],
         }
         return paths, field

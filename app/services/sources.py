@@ -65,7 +65,11 @@ def spec_hash(spec: dict[str, Any]) -> str:
 
 
 class LambSource:
-    """Analytic Lamb vortices (paper eq. 9): ``bounds`` + ``vortices``, the shared scenario format."""
+    """Analytic Lamb vortices (paper eq. 9): ``bounds`` + ``vortices``, the shared scenario format.
+
+    A vortex may drift (``"drift": [u, v]`` m/s); the spec keeps a drift only when it moves, so
+    a field without one is the same field (same spec) as before drift existed.
+    """
 
     name = "lamb"
 
@@ -78,13 +82,26 @@ class LambSource:
         spec = {
             "source": self.name,
             "bounds": {key: float(bounds[key]) for key in ("x_min", "x_max", "y_min", "y_max")},
-            "vortices": [{key: float(v[key]) for key in ("x", "y", "delta", "gamma")} for v in vortices],
+            "vortices": [_vortex_spec(i, v) for i, v in enumerate(vortices)],
         }
         return PreparedField(self.name, spec, self.load(spec, None))
 
     def load(self, spec: dict[str, Any], data: bytes | None) -> FlowField:
         bounds = Bounds(**spec["bounds"])
-        return cast(FlowField, LambField(bounds, tuple(Vortex(**v) for v in spec["vortices"])))
+        vortices = (Vortex(v["x"], v["y"], v["delta"], v["gamma"], *v.get("drift", (0.0, 0.0))) for v in spec["vortices"])
+        return cast(FlowField, LambField(bounds, tuple(vortices)))
+
+
+def _vortex_spec(i: int, vortex: dict[str, Any]) -> dict[str, Any]:
+    """A vortex's canonical spec: x, y, delta, gamma, and ``drift`` [u, v] m/s when it is not zero."""
+    spec: dict[str, Any] = {key: float(vortex[key]) for key in ("x", "y", "delta", "gamma")}
+    drift = vortex.get("drift")
+    if drift is not None:
+        if not isinstance(drift, list | tuple) or len(drift) != 2 or not all(isinstance(c, int | float) and math.isfinite(c) for c in drift):
+            raise InvalidInput(f"vortices[{i}].drift", "must be two finite numbers [u, v] m/s")
+        if any(drift):
+            spec["drift"] = [float(drift[0]), float(drift[1])]
+    return spec
 
 
 NO_CELL_CAP = sys.maxsize
@@ -100,7 +117,7 @@ def _depth(value: Any) -> float | None:
 
 
 def _import(data: bytes, spec: dict[str, Any], max_cells: int, tolerance: timedelta | None = None) -> ImportedField:
-    return open_current_file(data, spec["bbox"], spec["time"], spec["depth"], max_cells, tolerance)
+    return open_current_file(data, spec["bbox"], spec["time"], spec["depth"], max_cells, tolerance, spec.get("time_end"))
 
 
 class NetcdfSource:
@@ -115,14 +132,19 @@ class NetcdfSource:
         """The canonical spec, without importing the file."""
         if "bbox" not in request:
             raise InvalidInput("bbox", "required: [lon_min, lat_min, lon_max, lat_max] (or LON_MIN,LAT_MIN,LON_MAX,LAT_MAX)")
-        time = request.get("time")
-        return {
+        time = request.get("time_start", request.get("time"))
+        spec = {
             "source": self.name,
             "sha256": hashlib.sha256(data).hexdigest(),
             "bbox": parse_bbox(request["bbox"]).to_list(),
             "time": None if time is None else parse_time(time).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "depth": _depth(request.get("depth")),
         }
+        if request.get("time_end") is not None:  # a window: every time step in [time, time_end]
+            if time is None:
+                raise InvalidInput("time_start", "required with time_end")
+            spec["time_end"] = parse_time(request["time_end"], "time_end").strftime("%Y-%m-%dT%H:%M:%SZ")
+        return spec
 
     def build(self, spec: dict[str, Any], data: bytes, max_cells: int) -> PreparedField:
         """Import the file (the slow part), refusing grids over ``max_cells`` native nodes."""
@@ -135,25 +157,32 @@ class NetcdfSource:
 
 
 class CmemsSource:
-    """A Copernicus Marine snapshot (``app.domain.cmems``): the cached NetCDF is the blob, cut to ``bbox`` on load.
+    """A Copernicus Marine snapshot, or a window of them (``app.domain.cmems``): the cached NetCDF is the blob, cut to ``bbox`` on load.
 
     The spec carries the snapshot's cache key (dataset, version, snapped box, time step, depth,
-    variables) and the requested box; ``time`` is the dataset step the request maps to.
+    variables) and the requested box; ``time`` is the dataset step the request maps to, and a
+    window (``time_start`` .. ``time_end``) adds ``time_end``, both snapped outward to the steps.
     """
 
     name = "cmems"
-    KEYS = frozenset({"source", "name", "starts", "dataset_id", "dataset_version", "bbox", "time", "depth"})
+    KEYS = frozenset({"source", "name", "starts", "dataset_id", "dataset_version", "bbox", "time", "time_start", "time_end", "depth"})
 
     def request(self, request: dict[str, Any]) -> CmemsRequest:
         """The domain request; raises ``InvalidInput`` naming the key."""
         unknown = sorted(set(request) - self.KEYS)
         if unknown:
             raise InvalidInput(unknown[0], f"unknown key for source 'cmems'; known: {', '.join(sorted(self.KEYS))}")
-        for key in ("bbox", "time"):
-            if key not in request:
-                raise InvalidInput(key, "required for source 'cmems'")
+        if "bbox" not in request:
+            raise InvalidInput("bbox", "required for source 'cmems'")
+        if "time" in request and "time_start" in request:
+            raise InvalidInput("time_start", "give time (one snapshot) or time_start and time_end (a window), not both")
+        start = "time_start" if "time_start" in request else "time"
+        if start not in request:
+            raise InvalidInput("time_start" if "time_end" in request else "time", "required for source 'cmems'")
         extra = {k: request[k] for k in ("dataset_id", "dataset_version") if request.get(k) is not None}
-        return CmemsRequest(bbox=request["bbox"], time=request["time"], depth=_depth(request.get("depth")), **extra)
+        time = parse_time(request[start], start)
+        end = None if request.get("time_end") is None else parse_time(request["time_end"], "time_end")
+        return CmemsRequest(bbox=request["bbox"], time=time, time_end=end, depth=_depth(request.get("depth")), **extra)
 
     def spec(self, request: CmemsRequest) -> dict[str, Any]:
         key = request.key_fields()
@@ -165,6 +194,7 @@ class CmemsSource:
             "bbox": request.bbox.to_list(),
             "time": key["time"],
             "depth": request.depth,
+            **({"time_end": key["time_end"]} if "time_end" in key else {}),
         }
 
     def load(self, spec: dict[str, Any], data: bytes | None) -> FlowField:

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,10 +16,11 @@ from app.domain.algorithms.progress import ProgressCallback
 from app.domain.algorithms.training import Algorithm, train
 from app.domain.navigation.rewards import Reward
 from app.services.fields import field_data, get_field
-from app.services.jobs import curve_to_bytes
+from app.services.jobs import curve_to_bytes, departure_window
 from app.services.paths import world_spec_of
 from app.services.sources import load_flow
 from app.services.worlds import WorldSpec
+from app.storage import checkpoints
 from app.storage.models import JobRecord
 
 
@@ -36,6 +38,24 @@ class TrainingSpec:
     episodes: int
     seed: int
     hyperparameters: dict[str, Any]
+    checkpoint: bytes | None = None
+    """The latest checkpoint of an earlier attempt (DQNs): the run resumes from it."""
+
+
+@dataclass
+class SpecCheckpoint:
+    """The ``CheckpointStore`` of a Ray task: loads the spec's checkpoint, saves through ``send``."""
+
+    latest: bytes | None
+    send: Callable[[bytes], None] | None
+
+    def load(self) -> bytes | None:
+        return self.latest
+
+    def save(self, data: bytes) -> None:
+        self.latest = data
+        if self.send is not None:
+            self.send(data)
 
 
 @dataclass(frozen=True)
@@ -64,15 +84,23 @@ def training_spec(session: Session, job: JobRecord) -> TrainingSpec:
         job.episodes,
         job.seed,
         job.hyperparameters,
+        checkpoints.load(session, job.id),
     )
 
 
-def execute(spec: TrainingSpec, callback: ProgressCallback | None, device: str = "cpu") -> TrainingOutcome:
-    """Build the world and train; raises ``Cancelled`` when the callback says stop."""
+def execute(
+    spec: TrainingSpec, callback: ProgressCallback | None, device: str = "cpu", send_checkpoint: Callable[[bytes], None] | None = None
+) -> TrainingOutcome:
+    """Build the world and train; raises ``Cancelled`` when the callback says stop.
+
+    DQN runs resume from ``spec.checkpoint`` and hand each new checkpoint to ``send_checkpoint``.
+    """
     world = spec.world.build(load_flow(spec.field_spec, spec.field_data))
-    result = train(
-        world, Algorithm.parse(spec.algorithm), Reward.parse(spec.reward), spec.episodes, spec.seed, spec.hyperparameters, callback, device
-    )
+    store = SpecCheckpoint(spec.checkpoint, send_checkpoint)
+    hyperparameters = dict(spec.hyperparameters)
+    window = departure_window(hyperparameters.pop("departure_window", None), world.flow)
+    algorithm, reward = Algorithm.parse(spec.algorithm), Reward.parse(spec.reward)
+    result = train(world, algorithm, reward, spec.episodes, spec.seed, hyperparameters, callback, device, store, window)
     log = result.log
     return TrainingOutcome(
         policy=policy_to_bytes(result.policy),

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from app.domain.fields.base import FlowField
-from app.domain.navigation.vessel import Vessel, default_step_length
+from app.domain.navigation.defaults import problem_defaults
+from app.domain.navigation.vessel import Vessel
 from app.domain.navigation.world import DEFAULT_MAX_STEPS, World
 
 
@@ -34,19 +35,20 @@ class WorldSpec:
         polygons: list[Any],
         vessel: dict[str, Any] | None,
         goal_radius: float | None,
-        max_steps: int,
+        max_steps: int | None,
     ) -> WorldSpec:
-        """Resolve vessel defaults against the field (step = 3 % of the shorter side)."""
+        """Resolve the step and ``max_steps`` defaults against the field (``navigation.defaults``)."""
         vessel = vessel or {}
         speed = vessel.get("speed")
         step = vessel.get("step_length")
+        defaults = problem_defaults(flow, None if step is None else float(step))
         return cls(
             goal=(float(goal[0]), float(goal[1])),
             obstacles=tuple(tuple((float(x), float(y)) for x, y in np.asarray(p)) for p in polygons),
             speed=1.0 if speed is None else float(speed),
-            step_length=default_step_length(flow.bounds.shorter_side) if step is None else float(step),
+            step_length=defaults.step_length,
             goal_radius=None if goal_radius is None else float(goal_radius),
-            max_steps=int(max_steps),
+            max_steps=defaults.max_steps if max_steps is None else int(max_steps),
         )
 
     @property

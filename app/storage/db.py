@@ -1,15 +1,32 @@
 """Engines and sessions. SQLite gets WAL, a busy timeout and ``BEGIN IMMEDIATE`` so that
-concurrent writers wait for each other instead of failing on a lock upgrade."""
+concurrent writers wait for each other instead of failing on a lock upgrade.
+
+SQLite's busy handler polls, sleeping up to 100 ms between tries, so under contention a waiter
+can lose the lock again and again (40 threads of 5 ms transactions: p99 wait 3.3 s, a burst of
+submissions on a loaded machine past the 30 s timeout, answered 503). So within one process the
+transactions queue first, in arrival order (``WriterQueue``); SQLite's busy timeout remains for
+other processes (the CLI). ``python bench/bench_sqlite_queue.py`` measures both.
+
+The price: on SQLite every transaction, a read too, holds the write lock. So services end a
+read (``end_read``) before slow work, and write in a short transaction that the caller (a
+route, the CLI, start-up) commits. ``end_read`` refuses a transaction that has written: a
+service never commits its caller's writes."""
 
 from __future__ import annotations
 
+import sqlite3
+import threading
+from collections import deque
 from typing import Any
 
 from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.orm import ORMExecuteState, Session, SessionTransaction, sessionmaker
 
 SQLITE_BUSY_TIMEOUT_S = 30
+WROTE = "flowroute_wrote"
+"""``session.info`` key: the open transaction has flushed or executed a write."""
 
 
 def make_engine(url: str) -> Engine:
@@ -34,12 +51,106 @@ def make_engine(url: str) -> Engine:
         cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_S * 1000}")
         cursor.close()
 
+    writers = WriterQueue()
+
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:
-        connection.exec_driver_sql("BEGIN IMMEDIATE")
+        dbapi_connection = connection.connection.dbapi_connection
+        if not writers.enter(dbapi_connection, SQLITE_BUSY_TIMEOUT_S):
+            raise sa_exc.OperationalError(
+                "BEGIN IMMEDIATE",
+                None,
+                sqlite3.OperationalError(f"database is locked: no turn among this process's transactions within {SQLITE_BUSY_TIMEOUT_S} s"),
+            )
+        try:
+            connection.exec_driver_sql("BEGIN IMMEDIATE")
+        except BaseException:
+            writers.leave(dbapi_connection)
+            raise
+
+    @event.listens_for(engine, "commit")
+    def _on_commit(connection: Any) -> None:
+        connection.exec_driver_sql("COMMIT")  # here, so the next in the queue starts after it (pysqlite's commit is then a no-op)
+        writers.leave(connection.connection.dbapi_connection)
+
+    @event.listens_for(engine, "rollback")
+    def _on_rollback(connection: Any) -> None:
+        writers.leave(connection.connection.dbapi_connection)
+
+    @event.listens_for(engine, "checkin")
+    def _on_checkin(dbapi_connection: Any, _record: Any) -> None:
+        writers.leave(dbapi_connection)  # however a connection comes back, it holds no turn
 
     return engine
 
 
+class WriterQueue:
+    """One transaction at a time, handed over in arrival order (a FIFO lock that knows its holder,
+    so a second ``leave`` by the same connection, or one by a connection without the turn, is a no-op)."""
+
+    def __init__(self) -> None:
+        self._mutex = threading.Lock()
+        self._holder: object | None = None
+        self._waiting: deque[tuple[threading.Event, object]] = deque()
+
+    def enter(self, owner: object, timeout: float) -> bool:
+        """Wait for ``owner``'s turn; False after ``timeout`` s without one."""
+        with self._mutex:
+            if self._holder is None and not self._waiting:
+                self._holder = owner
+                return True
+            turn = threading.Event()
+            self._waiting.append((turn, owner))
+        if turn.wait(timeout):
+            return True
+        with self._mutex:
+            if turn.is_set():
+                return True  # handed over just as the wait ran out
+            self._waiting.remove((turn, owner))
+            return False
+
+    def leave(self, owner: object) -> None:
+        """End ``owner``'s turn, handing it to the first in line."""
+        with self._mutex:
+            if self._holder is not owner:
+                return
+            if self._waiting:
+                turn, self._holder = self._waiting.popleft()
+                turn.set()
+            else:
+                self._holder = None
+
+
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:
-    return sessionmaker(engine, expire_on_commit=False)
+    """Sessions whose objects stay readable after commit, and that track whether their transaction wrote."""
+    factory = sessionmaker(engine, expire_on_commit=False)
+
+    @event.listens_for(factory, "after_flush")
+    def _flushed(session: Session, _context: Any) -> None:
+        session.info[WROTE] = True
+
+    @event.listens_for(factory, "do_orm_execute")
+    def _executed(state: ORMExecuteState) -> None:
+        if state.is_insert or state.is_update or state.is_delete:
+            state.session.info[WROTE] = True
+
+    @event.listens_for(factory, "after_transaction_end")
+    def _ended(session: Session, transaction: SessionTransaction) -> None:
+        if transaction.parent is None:
+            session.info.pop(WROTE, None)
+
+    return factory
+
+
+class PendingWrites(RuntimeError):
+    """A service tried to end a read on a transaction that has writes (its caller's to commit)."""
+
+
+def end_read(session: Session) -> None:
+    """End ``session``'s read before slow work (on SQLite the transaction holds the write lock).
+
+    Only a read: a transaction with writes belongs to the caller, who commits it as a whole
+    (a job and its inline field together), so it is refused here, not committed."""
+    if session.new or session.dirty or session.deleted or session.info.get(WROTE):
+        raise PendingWrites("end_read on a transaction that has written: compute before the first write")
+    session.commit()

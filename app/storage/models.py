@@ -6,7 +6,7 @@ from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Any, ClassVar
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text
+from sqlalchemy import JSON, Boolean, CheckConstraint, DateTime, Enum, Float, ForeignKey, Index, Integer, LargeBinary, String, Text
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 from sqlalchemy.types import TypeDecorator
@@ -124,6 +124,11 @@ class JobRecord(Base):
         Index("ix_jobs_queue", "status", "created_at"),
         Index("ix_jobs_field", "field_id"),
         Index("ix_jobs_batch", "batch_id"),
+        Index("ix_jobs_batch_status", "batch_id", "status"),
+        CheckConstraint("status IN (" + ", ".join(f"'{s.value}'" for s in JobStatus) + ")", name="ck_jobs_status"),
+        CheckConstraint("attempts >= 0", name="ck_jobs_attempts"),
+        CheckConstraint("episodes >= 1 AND episodes_done >= 0 AND env_steps >= 0", name="ck_jobs_episodes"),
+        CheckConstraint("status <> 'running' OR worker_id IS NOT NULL", name="ck_jobs_running_has_worker"),
     )
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
@@ -139,7 +144,12 @@ class JobRecord(Base):
     hyperparameters: Mapped[dict[str, Any]]
     goal_radius: Mapped[float | None] = mapped_column(Float)
     max_steps: Mapped[int] = mapped_column(Integer)
-    status: Mapped[str] = mapped_column(String(16), default=JobStatus.QUEUED.value)
+    status: Mapped[str] = mapped_column(
+        Enum(JobStatus, native_enum=False, create_constraint=False, length=16, values_callable=lambda e: [m.value for m in e]),
+        default=JobStatus.QUEUED.value,
+    )
+    """A ``JobStatus`` (stored as its value, kept valid by ``ck_jobs_status``); changes only through
+    ``app.storage.queue``'s transitions."""
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     worker_id: Mapped[str | None] = mapped_column(String(64))

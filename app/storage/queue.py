@@ -1,47 +1,99 @@
-"""The jobs table as a durable queue (after procrastinate's fetch_job / stalled-job recovery).
+"""The jobs table as a durable queue (after procrastinate's fetch_job / stalled-job recovery): the
+whole job lifecycle lives here.
 
-Claiming is one atomic statement: PostgreSQL locks the oldest queued row with
+Claiming is one atomic statement: PostgreSQL locks the chosen queued row with
 ``FOR UPDATE SKIP LOCKED``; SQLite runs a single ``UPDATE ... WHERE id = (SELECT ...) RETURNING``
 inside its one-writer-at-a-time transaction. A claim increments ``attempts``; every later write
 by the worker is fenced on ``(id, worker_id, attempts)`` so a worker that lost its job (stale
 heartbeat, requeued, claimed again elsewhere) changes nothing.
+
+Fairness: single jobs go first (oldest first); among batches, the one with the fewest running
+jobs goes next (round-robin), so a user's 200-job batch cannot starve a single job or another
+batch queued behind it. Within a batch, jobs run in submission order.
+
+Every status change is one of ``TRANSITIONS`` (the database's CHECK constraint keeps the status
+column to ``JobStatus``), and each outcome is one structured log line
+``job_outcome job=<id> from=<status> to=<status> ...``.
 """
 
 from __future__ import annotations
 
+import logging
 import socket
 from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import and_, delete, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy import and_, case, delete, func, select, update
+from sqlalchemy.orm import Session, aliased
 
 from app.storage.models import JobRecord, JobStatus, WorkerRecord, utcnow
+
+log = logging.getLogger("flowroute.queue")
 
 Claim = tuple[str, int]
 """(job id, attempt number): the fencing token of one run."""
 
+Q, R, S, F, C = JobStatus.QUEUED, JobStatus.RUNNING, JobStatus.SUCCEEDED, JobStatus.FAILED, JobStatus.CANCELLED
+TRANSITIONS: dict[JobStatus, frozenset[JobStatus]] = {
+    Q: frozenset({R, C}),  # claimed; cancelled before it started
+    R: frozenset({S, F, C, Q}),  # outcomes; released on shutdown or requeued after a broken run
+    S: frozenset(),
+    F: frozenset(),
+    C: frozenset(),
+}
+"""Which status may follow which; the terminal ones never change again."""
+
+
+def allowed(old: JobStatus, new: JobStatus) -> bool:
+    return new in TRANSITIONS[old]
+
+
+def outcome(job_id: str, old: JobStatus, new: JobStatus, **fields: Any) -> None:
+    """One structured line per lifecycle outcome (key=value, greppable, parseable)."""
+    assert allowed(old, new), f"{old} -> {new} is not a job transition"
+    extra = " ".join(f"{k}={v}" for k, v in fields.items() if v is not None)
+    log.info("job_outcome job=%s from=%s to=%s%s", job_id, old.value, new.value, f" {extra}" if extra else "")
+
 
 def has_queued(session: Session) -> bool:
-    return session.scalar(select(JobRecord.id).where(JobRecord.status == JobStatus.QUEUED.value).limit(1)) is not None
+    return session.scalar(select(JobRecord.id).where(JobRecord.status == Q.value).limit(1)) is not None
+
+
+def _next_job() -> Any:
+    """The fair pick: single jobs first, then the batch with the fewest running jobs, oldest first."""
+    running = aliased(JobRecord)
+    busy = (
+        select(func.count())
+        .select_from(running)
+        .where(running.batch_id == JobRecord.batch_id, running.status == R.value)
+        .correlate(JobRecord)
+        .scalar_subquery()
+    )
+    single_first = case((JobRecord.batch_id.is_(None), 0), else_=1)
+    return (
+        select(JobRecord.id)
+        .where(JobRecord.status == Q.value)
+        .order_by(single_first, busy, JobRecord.created_at, JobRecord.id)
+        .limit(1)
+    )
 
 
 def claim(session: Session, worker_id: str) -> Claim | None:
-    """Atomically take the oldest queued job for ``worker_id``."""
+    """Atomically take the next queued job (see the module docstring) for ``worker_id``."""
     now = utcnow()
-    oldest = select(JobRecord.id).where(JobRecord.status == JobStatus.QUEUED.value).order_by(JobRecord.created_at, JobRecord.id).limit(1)
+    pick = _next_job()
     if session.get_bind().dialect.name == "postgresql":
-        job_id = session.scalar(oldest.with_for_update(skip_locked=True))
+        job_id = session.scalar(pick.with_for_update(skip_locked=True, of=JobRecord))
         if job_id is None:
             return None
         target: Any = JobRecord.id == job_id
     else:
-        target = JobRecord.id == oldest.scalar_subquery()
+        target = JobRecord.id == pick.scalar_subquery()
     row = session.execute(
         update(JobRecord)
-        .where(target, JobRecord.status == JobStatus.QUEUED.value)
+        .where(target, JobRecord.status == Q.value)
         .values(
-            status=JobStatus.RUNNING.value,
+            status=R.value,
             worker_id=worker_id,
             attempts=JobRecord.attempts + 1,
             heartbeat_at=now,
@@ -52,7 +104,40 @@ def claim(session: Session, worker_id: str) -> Claim | None:
         )
         .returning(JobRecord.id, JobRecord.attempts)
     ).first()
-    return None if row is None else (row[0], row[1])
+    if row is None:
+        return None
+    outcome(row[0], Q, R, worker=worker_id, attempt=row[1])
+    return (row[0], row[1])
+
+
+def cancel(session: Session, job_ids: list[str]) -> tuple[int, int]:
+    """Cancel queued jobs at once and flag running ones for their workers, in the caller's one
+    transaction; finished jobs are left as they are. Returns (cancelled, flagged)."""
+    if not job_ids:
+        return 0, 0
+    done = session.execute(
+        update(JobRecord)
+        .where(JobRecord.id.in_(job_ids), JobRecord.status == Q.value)
+        .values(status=C.value, cancel_requested=True, finished_at=utcnow(), error="cancelled before it started")
+        .returning(JobRecord.id)
+    ).scalars().all()
+    flagged = session.execute(
+        update(JobRecord)
+        .where(JobRecord.id.in_(job_ids), JobRecord.status == R.value, JobRecord.cancel_requested.is_(False))
+        .values(cancel_requested=True)
+        .returning(JobRecord.id)
+    ).scalars().all()
+    for job_id in done:
+        outcome(job_id, Q, C, reason="cancel_requested")
+    for job_id in flagged:
+        log.info("job_cancel_requested job=%s status=running", job_id)
+    return len(done), len(flagged)
+
+
+def cancel_batch(session: Session, batch_id: str) -> tuple[int, int]:
+    """Every queued and running job of the batch, in one transaction (see ``cancel``)."""
+    ids = session.scalars(select(JobRecord.id).where(JobRecord.batch_id == batch_id, JobRecord.status.in_((Q.value, R.value)))).all()
+    return cancel(session, list(ids))
 
 
 def _fenced(worker_id: str, claim: Claim) -> Any:
@@ -101,7 +186,14 @@ def cancel_requested(session: Session, job_ids: list[str]) -> set[str]:
 def finish(session: Session, worker_id: str, claim: Claim, status: JobStatus, **values: Any) -> bool:
     """Mark the run's outcome (fenced); False if the job was taken away meanwhile."""
     stmt = update(JobRecord).where(_fenced(worker_id, claim)).values(status=status.value, finished_at=utcnow(), heartbeat_at=None, **values)
-    return bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
+    stored = bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
+    if stored:
+        outcome(claim[0], R, status, worker=worker_id, attempt=claim[1], error=_quoted(values.get("error")))
+    return stored
+
+
+def _quoted(text: str | None) -> str | None:
+    return None if text is None else '"' + text.replace('"', "'") + '"'
 
 
 def release(session: Session, worker_id: str, claim: Claim) -> bool:
@@ -111,7 +203,10 @@ def release(session: Session, worker_id: str, claim: Claim) -> bool:
         .where(_fenced(worker_id, claim))
         .values(status=JobStatus.QUEUED.value, worker_id=None, heartbeat_at=None, attempts=JobRecord.attempts - 1)
     )
-    return bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
+    released = bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
+    if released:
+        outcome(claim[0], R, Q, worker=worker_id, reason="released_on_shutdown")
+    return released
 
 
 def requeue(session: Session, worker_id: str, claim: Claim, reason: str) -> bool:
@@ -121,35 +216,34 @@ def requeue(session: Session, worker_id: str, claim: Claim, reason: str) -> bool
         .where(_fenced(worker_id, claim))
         .values(status=JobStatus.QUEUED.value, worker_id=None, heartbeat_at=None, error=reason)
     )
-    return bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
+    requeued = bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
+    if requeued:
+        outcome(claim[0], R, Q, worker=worker_id, attempt=claim[1], error=_quoted(reason))
+    return requeued
 
 
 def requeue_stale(session: Session, stale_seconds: float, max_attempts: int) -> tuple[int, int]:
     """Running jobs whose heartbeat is older than ``stale_seconds``: back to the queue, or failed
     after ``max_attempts`` claims (cancelled if a cancel was pending). Returns (requeued, failed)."""
     cutoff = utcnow() - timedelta(seconds=stale_seconds)
-    stale = and_(JobRecord.status == JobStatus.RUNNING.value, JobRecord.heartbeat_at < cutoff)
-    session.execute(
-        update(JobRecord)
-        .where(stale, JobRecord.cancel_requested.is_(True))
-        .values(status=JobStatus.CANCELLED.value, finished_at=utcnow(), worker_id=None, error="cancelled (its worker stopped responding)")
+    stale = and_(JobRecord.status == R.value, JobRecord.heartbeat_at < cutoff)
+
+    def move(where: Any, status: JobStatus, **values: Any) -> list[str]:
+        stmt = update(JobRecord).where(where).values(status=status.value, worker_id=None, **values).returning(JobRecord.id)
+        ids = list(session.execute(stmt).scalars().all())
+        for job_id in ids:
+            outcome(job_id, R, status, reason="worker_stale")
+        return ids
+
+    move(and_(stale, JobRecord.cancel_requested.is_(True)), C, finished_at=utcnow(), error="cancelled (its worker stopped responding)")
+    failed = move(
+        and_(stale, JobRecord.attempts >= max_attempts),
+        F,
+        finished_at=utcnow(),
+        error=f"worker lost: no heartbeat for {stale_seconds:g} s on attempt {max_attempts} of {max_attempts}",
     )
-    failed = session.execute(
-        update(JobRecord)
-        .where(stale, JobRecord.attempts >= max_attempts)
-        .values(
-            status=JobStatus.FAILED.value,
-            finished_at=utcnow(),
-            worker_id=None,
-            error=f"worker lost: no heartbeat for {stale_seconds:g} s on attempt {max_attempts} of {max_attempts}",
-        )
-    )
-    requeued = session.execute(
-        update(JobRecord)
-        .where(stale)
-        .values(status=JobStatus.QUEUED.value, worker_id=None, heartbeat_at=None, error="requeued: its worker stopped responding")
-    )
-    return requeued.rowcount, failed.rowcount  # type: ignore[attr-defined]
+    requeued = move(stale, Q, heartbeat_at=None, error="requeued: its worker stopped responding")
+    return len(requeued), len(failed)
 
 
 def forget_worker(session: Session, worker_id: str) -> None:

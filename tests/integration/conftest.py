@@ -8,6 +8,8 @@ short on two cores. Timeouts are shortened through the FLOWROUTE_* settings.
 
 from __future__ import annotations
 
+import contextlib
+import glob
 import os
 import signal
 import socket
@@ -120,6 +122,23 @@ class Server(Process):
         raise RuntimeError(f"server did not start: {log.read_text()[-3000:]}")
 
 
+def descendants(root: int) -> list[int]:
+    """Pids of every descendant of ``root`` now, from /proc."""
+    children: dict[int, list[int]] = {}
+    for stat in glob.glob("/proc/[0-9]*/stat"):
+        try:
+            fields = Path(stat).read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.split("/")[2]))
+    out, stack = [], [root]
+    while stack:
+        for child in children.get(stack.pop(), []):
+            out.append(child)
+            stack.append(child)
+    return out
+
+
 @pytest.fixture(scope="session")
 def ray_head(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """One Ray head for the session's extra servers and workers (stopped with its own process group)."""
@@ -138,11 +157,16 @@ def ray_head(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             raise RuntimeError(f"ray head failed: {log.read_text()[-2000:]}")
         time.sleep(0.5)
     yield f"127.0.0.1:{port}"
+    pids = descendants(proc.pid)
     os.killpg(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(60)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        proc.wait(5)  # its graceful stop can take half a minute on a loaded machine, and nothing of it is kept
+    for pid in pids:  # what is left, in the process group or out of it
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(10)
 
 
 BACKENDS = ["sqlite", "postgresql"]

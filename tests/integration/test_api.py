@@ -140,6 +140,7 @@ def test_batch_reports_seed_statistics(client: httpx.Client) -> None:
     assert client.get("/v1/jobs", params={"batch_id": batch["id"]}).json()["count"] == 6
 
 
+@pytest.mark.alone
 def test_cancel_running_job_stops_training(client: httpx.Client) -> None:
     field_id = unique_field(client, 0.3)
     job = client.post("/v1/jobs", json={"field_id": field_id, "goal": GOAL, "algorithm": "qlearning", "episodes": 400000}).json()
@@ -164,7 +165,7 @@ def test_fifty_concurrent_submissions_all_complete(client: httpx.Client, service
 
     with ThreadPoolExecutor(50) as pool:
         responses = list(pool.map(submit, range(50)))
-    assert [r.status_code for r in responses] == [202] * 50
+    assert [r.status_code for r in responses] == [202] * 50, [r.text for r in responses if r.status_code != 202][:3]
     ids = {r.json()["id"] for r in responses}
     assert len(ids) == 50
     listed = client.get("/v1/jobs", params={"field_id": field_id, "limit": 500}).json()

@@ -40,7 +40,7 @@ CASES = [
         "holes",
     ),
     ("neither field_id nor field", lambda f: {k: v for k, v in job(f).items() if k != "field_id"}, ["body", "field_id"], "exactly one"),
-    ("negative vessel speed", lambda f: job(f, vessel={"speed": -1}), ["body", "vessel", "speed"], "greater than 0"),
+    ("negative vessel speed", lambda f: job(f, vessel={"speed": -1}), ["body", "vessel", "speed"], "greater than or equal to 0.001"),
     ("unknown key", lambda f: job(f, goall=[1, 2]), ["body", "goall"], "Extra"),
     (
         "inline field with bad bounds",

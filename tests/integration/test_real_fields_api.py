@@ -15,11 +15,16 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
 import pytest
 
 from tests.integration.conftest import Server, wait_for_job
 from tests.integration.real_fields import BOX, TIME, currents_file, in_process_server, upload
 from tests.unit.test_cmems_fetch import FakeToolbox
+
+pyproj = pytest.importorskip("pyproj")
+MERCATOR = pyproj.Proj(proj="merc", lat_ts=(BOX[1] + BOX[3]) / 2, lon_0=(BOX[0] + BOX[2]) / 2, ellps="WGS84")
+"""The field frame's projection, from pyproj: the ellipsoidal Mercator true to scale at the box's centre latitude."""
 
 CMEMS = {"source": "cmems", "bbox": BOX, "time": "2024-03-01T11:10:00Z"}
 
@@ -213,7 +218,9 @@ def test_training_on_an_uploaded_field_in_lonlat(client: httpx.Client, tmp_path:
         json={"field_id": field["id"], "goal_lonlat": [-44.7, -27.1], "obstacles": island, "algorithm": "qlearning", "episodes": 300},
     )
     assert job.status_code == 202, job.text
-    assert job.json()["goal"][0] == pytest.approx(29656.3, abs=1.0)  # stored in metres of the field's frame
+    # Stored in metres of the field's frame: WGS84 Mercator, true scale at the box's centre (independently, pyproj).
+    x, _ = MERCATOR(-44.7, -27.1)
+    assert job.json()["goal"][0] == pytest.approx(x, abs=1.0)
     wait_for_job(client, job.json()["id"], {"succeeded"})
     paths = client.post(f"/v1/jobs/{job.json()['id']}/paths", json={"starts_lonlat": [[-45.4, -27.4], [-44.6, -27.45]]})
     assert paths.status_code == 200, paths.text
@@ -225,3 +232,50 @@ def test_training_on_an_uploaded_field_in_lonlat(client: httpx.Client, tmp_path:
     assert both.status_code == 422 and both.json()["detail"][0]["loc"] == ["body", "starts"]
     on_land = client.post(f"/v1/jobs/{job.json()['id']}/paths", json={"starts_lonlat": [[-45.0, -27.25]]})
     assert on_land.status_code == 422 and on_land.json()["detail"][0]["loc"] == ["body", "starts_lonlat", 0], on_land.text
+
+
+@pytest.mark.parametrize("service", ["sqlite"], indirect=True)
+def test_a_job_answers_the_defaults_it_was_given(client: httpx.Client, tmp_path: Path) -> None:
+    """No step, max_steps, episodes or grid in the request: the answer shows the data-resolution defaults."""
+    from app.domain.fields.netcdf import open_current_file
+    from app.domain.navigation.defaults import problem_defaults
+
+    path = currents_file(tmp_path / "defaults.nc")
+    field = upload(client, path.read_bytes()).json()
+    expected = problem_defaults(open_current_file(path, BOX, TIME).field)  # type: ignore[arg-type]
+    job = client.post("/v1/jobs", json={"field_id": field["id"], "goal_lonlat": [-44.7, -27.1], "algorithm": "qlearning"})
+    assert job.status_code == 202, job.text
+    body = job.json()
+    assert body["vessel"]["step_length"] == pytest.approx(expected.step_length)
+    assert body["max_steps"] == expected.max_steps and body["goal_radius"] is None
+    assert body["episodes"] == expected.episodes
+    assert (body["hyperparameters"]["grid_x"], body["hyperparameters"]["grid_y"]) == (expected.grid_x, expected.grid_y)
+    client.delete(f"/v1/jobs/{body['id']}")
+
+
+def test_a_geographic_field_answers_in_lonlat_throughout(tmp_path: Path) -> None:
+    """The user gave lon/lat: the field, its grid, the echoed starts and the refusals speak it back (issue 12)."""
+    url = f"sqlite:///{tmp_path / 'geo.db'}"
+    with in_process_server(database_url=url, cache_dir=tmp_path / "cache") as base, httpx.Client(base_url=base, timeout=60) as client:
+        created = upload(client, currents_file(tmp_path / "geo.nc").read_bytes())
+        assert created.status_code == 201, created.text
+        field = created.json()
+        assert field["bbox"] == pytest.approx(BOX) and field["time"] == TIME
+        grid = client.get(f"/v1/fields/{field['id']}/grid", params={"nx": 11, "ny": 6}).json()
+        assert grid["lon"] == pytest.approx(list(np.linspace(BOX[0], BOX[2], 11)), abs=1e-4)
+        # Rows evenly spaced in the conformal frame's northing (the regrid's lattice), in latitude.
+        rows = np.linspace(MERCATOR(BOX[0], BOX[1])[1], MERCATOR(BOX[0], BOX[3])[1], 6)
+        assert grid["lat"] == pytest.approx(list(MERCATOR(np.full(6, BOX[0]), rows, inverse=True)[1]), abs=1e-4)
+
+        plan = {"goal_lonlat": [-44.7, -27.1], "starts_lonlat": [[-45.4, -27.4], [-45.0, -27.25]]}
+        refused = client.post(f"/v1/fields/{field['id']}/plan", json=plan)
+        assert refused.status_code == 422
+        (issue,) = refused.json()["detail"]
+        assert issue["loc"] == ["body", "starts_lonlat", 1]
+        assert issue["msg"].startswith("(45.0000°W, 27.2500°S) is inside an obstacle or on land"), issue["msg"]
+        outside = client.post(f"/v1/fields/{field['id']}/plan", json={**plan, "starts_lonlat": [[-46.0, -27.2]]})
+        assert "(46.0000°W, 27.2000°S) is outside the workspace" in outside.text
+
+        (path,) = client.post(f"/v1/fields/{field['id']}/plan", json={**plan, "starts_lonlat": plan["starts_lonlat"][:1]}).json()["paths"]
+        assert path["start_lonlat"] == pytest.approx([-45.4, -27.4]) and path["reached"]
+        assert path["distance_km"] == pytest.approx(path["distance"] / 1000, rel=1e-6) and path["reason"] is None

@@ -6,10 +6,17 @@ import signal
 from pathlib import Path
 
 import httpx
+import pytest
 
 from tests.integration.conftest import FAST, Database, Process, Server, unique_field, wait_for_job
 
+pytestmark = pytest.mark.spread
+
 GOAL = [110, 90]
+LONG = 40_000
+"""Episodes of a job still training when its worker is killed (seconds; the retry trains them all again)."""
+SHORT = 20_000
+"""Episodes of a job still training when the API restarts (its slot is claimed at once)."""
 
 
 def test_worker_killed_mid_training_is_retried(database: Database, ray_head: str, tmp_path: Path) -> None:
@@ -26,13 +33,13 @@ def test_worker_killed_mid_training_is_retried(database: Database, ray_head: str
     try:
         with httpx.Client(base_url=server.url, timeout=60) as client:
             field_id = unique_field(client, 1.0)
-            job = client.post("/v1/jobs", json={"field_id": field_id, "goal": GOAL, "algorithm": "qlearning", "episodes": 120000}).json()
+            job = client.post("/v1/jobs", json={"field_id": field_id, "goal": GOAL, "algorithm": "qlearning", "episodes": LONG}).json()
             running = wait_for_job(client, job["id"], {"running"}, timeout=90, check=lambda j: j["progress"]["episodes_done"] > 0)
-            assert running["attempts"] == 1 and running["progress"]["episodes_done"] < 120000
+            assert running["attempts"] == 1 and running["progress"]["episodes_done"] < LONG
             first.kill()
             second = Process(["worker"], env, tmp_path / "worker-2.log")
             done = wait_for_job(client, job["id"], {"succeeded"}, timeout=120)
-            assert done["attempts"] == 2 and done["progress"]["episodes_done"] == 120000
+            assert done["attempts"] == 2 and done["progress"]["episodes_done"] == LONG
             assert client.get("/v1/jobs", params={"field_id": field_id}).json()["count"] == 1
     finally:
         for p in (first, second):
@@ -97,7 +104,7 @@ def test_api_restart_with_queued_jobs_loses_nothing(database: Database, ray_head
         with httpx.Client(base_url=restarted.url, timeout=60) as client:
             more = [
                 client.post(
-                    "/v1/jobs", json={"field_id": field_id, "goal": GOAL, "algorithm": "qlearning", "episodes": 60000, "seed": s}
+                    "/v1/jobs", json={"field_id": field_id, "goal": GOAL, "algorithm": "qlearning", "episodes": SHORT, "seed": s}
                 ).json()["id"]
                 for s in range(3)
             ]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import httpx
 
-from tests.integration.conftest import FAST, Process, free_port
+from tests.integration.conftest import FAST, Database, Process, Server, free_port
 
 
 def test_serve_starts_the_viewer_beside_the_api(tmp_path: Path) -> None:
@@ -35,3 +35,17 @@ def test_serve_starts_the_viewer_beside_the_api(tmp_path: Path) -> None:
         raise AssertionError("viewer still answering after serve stopped")
     except httpx.HTTPError:
         pass
+
+
+def test_first_start_creates_the_demo_field_and_queues_its_job(database: Database, tmp_path: Path) -> None:
+    """The README's first run: an empty database gets the Exp 1 field and its Q-learning job (start-up
+    once failed here: the demo ran inside ``sessions.begin()`` and the job's problem ends its read early)."""
+    env = {**FAST, "FLOWROUTE_DEMO_JOB": "true", "FLOWROUTE_EMBEDDED_WORKER": "false", "DATABASE_URL": database.url}
+    server = Server(env, tmp_path / "serve.log")
+    try:
+        jobs = httpx.get(f"{server.url}/v1/jobs", timeout=10).json()["items"]
+        assert [(j["algorithm"], j["status"]) for j in jobs] == [("qlearning", "queued")]
+        fields = httpx.get(f"{server.url}/v1/fields", timeout=10).json()["items"]
+        assert [f["name"] for f in fields] == ["paper-exp1"]
+    finally:
+        server.terminate()

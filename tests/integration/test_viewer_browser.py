@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import re
 import shutil
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -19,8 +20,23 @@ import numpy as np
 import pytest
 
 from frontend import geometry as geo
-from frontend.app import LAYERS, job_label, start_viewer
-from frontend.sandbox import CHROMIUM, Sandbox, launch_chromium, open_viewer, wait_for, world_to_pixel
+from frontend.app import start_viewer
+from frontend.scene import EXTRUDE, LAYERS
+from frontend.state import job_label
+from tests.integration.sandbox import (
+    CANVAS,
+    CHROMIUM,
+    JET_LATS,
+    JET_TIMES,
+    JET_UPLOAD,
+    Sandbox,
+    canvas_size,
+    jet_currents,
+    launch_chromium,
+    open_viewer,
+    wait_for,
+    world_to_pixel,
+)
 
 pytestmark = [
     pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
@@ -44,13 +60,15 @@ def setup() -> Iterator[dict[str, Any]]:
         try:
             with sync_playwright() as p:
                 browser = launch_chromium(p)
-                page = open_viewer(browser, handle.url)
+                page = open_viewer(browser, handle.url, timeout_ms=120_000)  # a shared 2-core machine can be slow
                 client = wait_for(lambda: next(iter(handle.server.get_clients().values()), None), 30, "the browser's websocket")
-                pose = geo.top_down_pose(handle.viewer.frame)
+                pose = geo.top_down_pose(handle.viewer.state.frame)
                 wait_for(lambda: np.allclose(client.camera.position, pose[0], atol=0.5), 30, "the top-down camera")
                 # The planner's reference routes come last (after the learned ones): the pictures start from the full scene.
-                wait_for(lambda: handle.viewer.routes and "/planner/routes" in handle.viewer._handles, 120, "the first routes")
-                yield {"sandbox": sandbox, "viewer": handle.viewer, "page": page, "client": client, "jobs": jobs, "spec": spec}
+                wait_for(lambda: handle.viewer.state.routes and "/planner/routes" in handle.viewer.scene.handles, 120, "the first routes")
+                yield {
+                    "sandbox": sandbox, "viewer": handle.viewer, "page": page, "client": client, "jobs": jobs, "spec": spec, "browser": browser
+                }
                 browser.close()
         finally:
             handle.stop()
@@ -63,7 +81,11 @@ def canvas_pixels(page: Any) -> np.ndarray:
     from PIL import Image
 
     page.wait_for_timeout(1500)
-    png = page.locator('canvas[data-engine^="three.js"]').screenshot()
+    # A page screenshot clipped to the canvas: an element screenshot first waits for the element to be
+    # "stable" over animation frames, which a busy 2-core machine under software WebGL may not give in 30 s.
+    box = page.locator(CANVAS).bounding_box()
+    assert box is not None
+    png = page.screenshot(clip=box, timeout=120_000)
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
 
 
@@ -80,7 +102,11 @@ def set_layers(page: Any, on: bool) -> None:
 
 def test_scene_renders_the_field_and_the_routes(setup: dict[str, Any]) -> None:
     page, viewer = setup["page"], setup["viewer"]
+    slow, rim = tuple(geo.colormap_rgb(0.05)), tuple(geo.colormap_rgb(0.85))
     loaded = canvas_pixels(page)
+    deadline = time.monotonic() + 60
+    while (near(loaded, slow) <= 2000 or near(loaded, rim) <= 2000) and time.monotonic() < deadline:
+        loaded = canvas_pixels(page)  # software WebGL on a busy machine: the map's texture can lag the first frames
     set_layers(page, False)
     try:
         empty = canvas_pixels(page)
@@ -91,14 +117,14 @@ def test_scene_renders_the_field_and_the_routes(setup: dict[str, Any]) -> None:
     assert loaded.reshape(-1, 3).std(axis=0).max() > 30
     assert np.abs(loaded.astype(int) - empty.astype(int)).sum(axis=-1).astype(bool).mean() > 0.4
     # The speed colour map: slow water (viridis purple) and the vortex rims (viridis yellow-green) both show.
-    assert near(loaded, tuple(geo.colormap_rgb(0.05))) > 2000
-    assert near(loaded, tuple(geo.colormap_rgb(0.85))) > 2000
-    assert near(empty, tuple(geo.colormap_rgb(0.05))) == 0
+    assert near(loaded, slow) > 2000
+    assert near(loaded, rim) > 2000
+    assert near(empty, slow) == 0
     # The routes layer: the selected job's colour is on the map with it and gone without it (lines are lit, so
     # the rendered shade is near, not equal to, the input colour; viridis, land and the white planner are far).
     # Counting that colour, rather than diffing the two pictures, keeps the check blind to anything else that
     # is redrawn in between (the arrows re-space when the camera settles).
-    job = viewer._selected_jobs()[0]
+    job = viewer.state.selected_jobs()[0]
     route_rgb = tuple(geo.route_color(job["algorithm"], job["reward"]))
     with_routes = canvas_pixels(page)
     page.get_by_label("Routes", exact=True).uncheck()
@@ -108,28 +134,28 @@ def test_scene_renders_the_field_and_the_routes(setup: dict[str, Any]) -> None:
         page.get_by_label("Routes", exact=True).check()
     assert near(with_routes, route_rgb, 70) > 1500
     assert near(without_routes, route_rgb, 70) < 50
-    assert "/planner/routes" in viewer._handles
+    assert "/planner/routes" in viewer.scene.handles
     page.get_by_text("planner", exact=True).first.wait_for(timeout=5_000)
 
 
 def test_click_on_the_map_adds_a_route_through_the_api(setup: dict[str, Any]) -> None:
     page, viewer, client, sandbox = setup["page"], setup["viewer"], setup["client"], setup["sandbox"]
-    job = viewer._selected_jobs()[0]
+    job = viewer.state.selected_jobs()[0]
     target = (60.0, 15.0)  # open water south of the islands, left of the control panel
-    before = len(viewer.starts)
-    x, y = world_to_pixel(client.camera, (*viewer.frame.to_scene([target])[0], 0.0))
+    before = len(viewer.state.starts)
+    x, y = world_to_pixel(client.camera, (*viewer.state.frame.to_scene([target])[0], 0.0), canvas_size(page))
     page.mouse.click(x, y)
-    wait_for(lambda: len(viewer.starts) == before + 1 and len(viewer.routes[job["id"]]) == before + 1, 30, "the clicked route")
-    start = viewer.starts[-1]
+    wait_for(lambda: len(viewer.state.starts) == before + 1 and len(viewer.state.routes.get(job["id"], [])) == before + 1, 60, "the clicked route")
+    start = viewer.state.starts[-1]
     assert np.hypot(start[0] - target[0], start[1] - target[1]) < 1.5  # the click landed where it was aimed
-    drawn = viewer.routes[job["id"]][-1]
+    drawn = viewer.state.routes[job["id"]][-1]
     assert np.allclose(drawn["points"][0], start, atol=1e-6)
     # The same query, asked of the API directly, gives the route the viewer drew.
     direct = sandbox.http.post(f"/v1/jobs/{job['id']}/paths", json={"starts": [list(start)]}).json()["paths"][0]
     assert direct["effort"] == pytest.approx(drawn["effort"]) and direct["points"] == drawn["points"]
     # ... and the table in the page has the new row, effort included.
-    page.get_by_role("cell", name=f"{start[0]:.4g}, {start[1]:.4g}").first.wait_for(timeout=15_000)
-    page.get_by_role("cell", name=f"{drawn['effort']:.4g}", exact=True).first.wait_for(timeout=15_000)
+    page.get_by_text(geo.format_point(start), exact=True).first.wait_for(timeout=30_000)
+    page.get_by_role("cell", name=geo.format_effort(drawn["effort"]), exact=True).first.wait_for(timeout=15_000)
 
 
 def test_click_inside_an_island_shows_the_api_refusal(setup: dict[str, Any]) -> None:
@@ -139,10 +165,10 @@ def test_click_inside_an_island_shows_the_api_refusal(setup: dict[str, Any]) -> 
     island = np.asarray(setup["spec"]["obstacles"][0], dtype=np.float64)
     inside = island.mean(axis=0)
     assert points_in_polygon(inside[None, :], island)[0]
-    before = list(viewer.starts)
-    page.mouse.click(*world_to_pixel(client.camera, (*viewer.frame.to_scene([inside])[0], 0.0)))
-    page.get_by_text(re.compile("refused")).wait_for(timeout=15_000)
-    assert viewer.starts == before
+    before = list(viewer.state.starts)
+    page.mouse.click(*world_to_pixel(client.camera, (*viewer.state.frame.to_scene([inside])[0], 0.0), canvas_size(page)))
+    page.get_by_text(re.compile("refused")).wait_for(timeout=45_000)
+    assert viewer.state.starts == before
 
 
 def test_choosing_another_job_redraws_the_routes(setup: dict[str, Any]) -> None:
@@ -150,17 +176,256 @@ def test_choosing_another_job_redraws_the_routes(setup: dict[str, Any]) -> None:
     energy, lan = jobs["energy"], jobs["lan"]
     page.get_by_label("Jobs").click()
     page.get_by_role("option", name=job_label(energy), exact=True).click()
-    wait_for(lambda: f"/paths/{energy['id']}" in viewer._handles, 30, "the energy job's routes")
+    wait_for(lambda: f"/paths/{energy['id']}" in viewer.scene.handles, 30, "the energy job's routes")
     red_before = near(canvas_pixels(page), geo.route_color("qlearning", "energy"), 60)
-    energy_routes = [p["points"] for p in viewer.routes[energy["id"]]]
+    energy_routes = [p["points"] for p in viewer.state.routes[energy["id"]]]
 
     page.get_by_label("Jobs").click()
     page.get_by_role("option", name=job_label(lan), exact=True).click()
     wait_for(
-        lambda: f"/paths/{lan['id']}" in viewer._handles and f"/paths/{energy['id']}" not in viewer._handles, 30, "the lan job's routes"
+        lambda: f"/paths/{lan['id']}" in viewer.scene.handles and f"/paths/{energy['id']}" not in viewer.scene.handles, 30, "the lan job's routes"
     )
-    lan_routes = [p["points"] for p in viewer.routes[lan["id"]]]
+    lan_routes = [p["points"] for p in viewer.state.routes[lan["id"]]]
     red_after = near(canvas_pixels(page), geo.route_color("qlearning", "energy"), 60)
     assert lan_routes != energy_routes  # another policy, other routes, from the same starts
     assert red_before > 100 and red_after < red_before / 4  # and the energy colour left the map
     page.get_by_role("cell", name="Q·lan s0").first.wait_for(timeout=15_000)
+
+
+# --- what a user meets in the first minutes (issue 12) ------------------------------------
+
+FIELD_B = {
+    "source": "lamb",
+    "name": "browser-test-b",
+    "bounds": {"x_min": 0, "x_max": 1200, "y_min": 0, "y_max": 1000},
+    "vortices": [{"x": 300, "y": 300, "delta": 100, "gamma": -500}, {"x": 700, "y": 700, "delta": 100, "gamma": 500}],
+    "starts": [[150, 150], [150, 850], [900, 120]],
+}
+
+
+def field_option(field: dict[str, Any]) -> str:
+    return f"{field['name']} · {str(field['id'])[:8]}"
+
+
+def dropdown(page: Any, label: str) -> Any:
+    """A viser dropdown by its label (a Mantine Select: role combobox; ``get_by_label(exact=True)`` misses some)."""
+    return page.get_by_role("combobox", name=label, exact=True)
+
+
+def open_dropdown(page: Any, label: str) -> None:
+    """Open a dropdown's list. ``force``: under software WebGL on a busy machine the panel's frames come too
+    slowly for Playwright's "stable" check, though the element is visible and enabled."""
+    dropdown(page, label).click(force=True)
+
+
+def choose(page: Any, label: str, option: str) -> None:
+    open_dropdown(page, label)
+    page.get_by_role("option", name=option, exact=True).click(force=True)  # the list animates in: "stable" can lag as above
+
+
+def test_a_field_created_through_the_api_appears_in_the_dropdown(setup: dict[str, Any]) -> None:
+    page, sandbox = setup["page"], setup["sandbox"]
+    response = sandbox.http.post("/v1/fields", json=FIELD_B)
+    assert response.status_code == 201, response.text
+    field = setup["field_b"] = response.json()
+    job = sandbox.http.post(
+        "/v1/jobs", json={"field_id": field["id"], "goal": [1100, 900], "algorithm": "qlearning", "episodes": EPISODES, "seed": 0}
+    )
+    assert job.status_code == 202, job.text
+    setup["job_b"] = job.json()
+    open_dropdown(page, "Field")
+    try:
+        page.get_by_role("option", name=field_option(field), exact=True).wait_for(timeout=6_000)
+    finally:
+        page.keyboard.press("Escape")
+
+
+def test_switching_fields_shows_the_new_fields_own_default_routes(setup: dict[str, Any]) -> None:
+    page, viewer, sandbox = setup["page"], setup["viewer"], setup["sandbox"]
+    field_b, job_b = setup["field_b"], setup["job_b"]
+    sandbox._wait([job_b["id"]], 300)
+    field_a = next(f for f in viewer.state.fields if f["id"] == setup["jobs"]["energy"]["field_id"])
+    a_starts = [tuple(s) for s in setup["spec"]["starts"]]
+    b_starts = [tuple(map(float, s)) for s in FIELD_B["starts"]]
+    # Back and forth: each switch must land on the new field's own starts and routes (a poll that raced the
+    # switch used to put the old field's jobs back and drop every new start as "outside the workspace").
+    for field, job_id, starts in [(field_b, job_b["id"], b_starts), (field_a, None, a_starts)] * 3:
+        choose(page, "Field", field_option(field))
+
+        def shown(field: dict[str, Any] = field, job_id: str | None = job_id, starts: list[Any] = starts) -> bool:
+            with viewer.lock:
+                if viewer.state.field is None or viewer.state.field["id"] != field["id"] or not viewer.state.routes:
+                    return False
+                ids = [j["id"] for j in viewer.state.selected_jobs()]
+                return (job_id is None or ids == [job_id]) and all(len(viewer.state.routes.get(i, [])) == len(starts) for i in ids)
+
+        wait_for(shown, 60, f"the routes of {field['name']}")
+        page.wait_for_timeout(1500)  # a late, stale poll would land here
+        assert shown(), viewer.gui.status_md.content
+        assert [tuple(s) for s in viewer.state.starts] == starts
+        assert "Dropped" not in viewer.gui.status_md.content
+
+
+def test_the_learning_curve_is_drawn(setup: dict[str, Any]) -> None:
+    from PIL import Image
+
+    page, viewer = setup["page"], setup["viewer"]
+    job = viewer.state.selected_jobs()[0]
+    chart = page.locator(".uplot canvas").first
+    chart.wait_for(timeout=15_000)
+    chart.scroll_into_view_if_needed()
+    page.wait_for_timeout(1000)
+    box = chart.bounding_box()
+    assert box is not None
+    pixels = np.asarray(Image.open(io.BytesIO(page.screenshot(clip=box))).convert("RGB"))
+    stroke = near(pixels, geo.route_color(job["algorithm"], job["reward"]), 60)
+    rows = np.flatnonzero((np.abs(pixels.astype(int) - np.array(geo.route_color(job["algorithm"], job["reward"]))).sum(-1) < 60).any(axis=1))
+    assert stroke > 100, "no curve pixels"
+    assert rows.max() - rows.min() > 0.2 * pixels.shape[0], "the curve is flat: no y range"
+
+
+def test_the_3d_view_keeps_the_routes_on_the_map(setup: dict[str, Any]) -> None:
+    page, viewer = setup["page"], setup["viewer"]
+    open_dropdown(page, "View")
+    page.get_by_role("option", name=re.compile("^3-D")).click()
+    try:
+        wait_for(lambda: viewer.scene.is_3d, 15, "the 3-D view")
+        page.wait_for_timeout(1000)
+        with viewer.lock:
+            routes = [h for n, h in viewer.scene.handles.items() if n.startswith(("/paths/", "/planner/"))]
+            assert routes
+            z = np.concatenate([np.asarray(h.points)[..., 2].ravel() for h in routes])
+        assert z.min() >= 0.0
+        assert z.max() <= EXTRUDE + 0.5  # on, or just above, the extruded land and islands
+        job = viewer.state.selected_jobs()[0]
+        assert near(canvas_pixels(page), geo.route_color(job["algorithm"], job["reward"]), 70) > 300
+    finally:
+        open_dropdown(page, "View")
+        page.get_by_role("option", name=re.compile("^2-D")).click()
+
+
+def assert_table_fits(page: Any) -> None:
+    """The route table's last column ends inside the window."""
+    header = page.get_by_role("columnheader", name="effort ratio").first
+    header.wait_for(timeout=15_000)
+    box = header.bounding_box()
+    assert box is not None and box["x"] + box["width"] <= page.viewport_size["width"]
+
+
+def test_the_route_table_fits_the_window(setup: dict[str, Any]) -> None:
+    assert_table_fits(setup["page"])
+
+
+def test_the_api_docs_work_without_the_network(setup: dict[str, Any]) -> None:
+    browser, sandbox = setup["browser"], setup["sandbox"]
+    context = browser.new_context()
+    outside: list[str] = []
+
+    def local_only(route: Any) -> None:
+        if route.request.url.startswith(sandbox.url):
+            route.continue_()
+        else:
+            outside.append(route.request.url)
+            route.abort()
+
+    context.route("**/*", local_only)
+    try:
+        page = context.new_page()
+        page.goto(f"{sandbox.url}/docs")
+        page.get_by_text("/v1/jobs/{job_id}/paths").first.wait_for(timeout=60_000)  # Swagger UI drew the operations
+        assert outside == []  # ... from local files alone
+        page.goto(f"{sandbox.url}/redoc")
+        page.get_by_text("Energy-efficient vessel routes").first.wait_for(timeout=60_000)
+        page.get_by_text("/v1/jobs/{job_id}/paths").first.wait_for(state="attached", timeout=60_000)
+        # ReDoc's bundle asks for its own logo from its CDN (blocked here); the documentation does not need it.
+        assert {url.rsplit("/", 1)[-1] for url in outside} <= {"logo-mini.svg"}
+    finally:
+        context.close()
+
+
+def time_slider(page: Any, unit: str = "h") -> tuple[Any, Any]:
+    """The time slider's thumb and its number box (viser labels the slider's root div, which ``get_by_label`` skips).
+    Look them up just before use: a new axis (routes arriving later) replaces the slider."""
+    root = page.locator(f'[id="{page.locator("label", has_text=f"Time ({unit})").get_attribute("for")}"]')
+    return root.get_by_role("slider"), root.locator("xpath=..").locator("input.mantine-NumberInput-input")
+
+
+def row_of_lat(page: Any, viewer: Any, client: Any, lat: float) -> float:
+    grid, frame = viewer.state.grid, viewer.state.frame
+    ((x, y),) = frame.to_scene([(frame.x_min + frame.width / 2, grid.lat_to_y(lat))])
+    return world_to_pixel(client.camera, (x, y, 0.0), canvas_size(page))[1]
+
+
+def look(page: Any, viewer: Any, client: Any) -> tuple[float, list[tuple[float, float]]]:
+    """What the page draws (arrows hidden): the canvas row of the jet (the median row of its top-speed colour,
+    viridis yellow) and the vessel markers (dark rims), each checked against where the state puts it."""
+    pixels = canvas_pixels(page).astype(int)
+    rows = np.nonzero(np.abs(pixels - geo.colormap_rgb(0.97).astype(int)).sum(axis=-1) < 60)[0]
+    assert rows.size > 2000, "the jet's colour is not on the map"
+    dark = np.argwhere(np.abs(pixels - np.array(geo.VESSEL_RIM_RGB)).sum(axis=-1) < 60)
+    size = canvas_size(page)
+    with viewer.lock:
+        expected = [world_to_pixel(client.camera, (*viewer.state.frame.to_scene([xy])[0], 0.0), size) for xy, _ in viewer.state.vessels()]
+    assert expected
+    for x, y in expected:  # a dark rim (about 10 px out) round a disc of the route's colour
+        assert (np.hypot(dark[:, 1] - x, dark[:, 0] - y) < 16).sum() > 20, f"no vessel drawn at ({x:.0f}, {y:.0f}) px"
+    return float(np.median(rows)), expected
+
+
+def test_the_time_slider_redraws_the_field_and_moves_the_vessels(setup: dict[str, Any], tmp_path: Path) -> None:
+    page, viewer, client, sandbox = setup["page"], setup["viewer"], setup["client"], setup["sandbox"]
+    data = jet_currents(tmp_path / "jet.nc").read_bytes()
+    uploaded = sandbox.http.post("/v1/fields", files={"file": ("jet.nc", data, "application/x-netcdf")}, data=JET_UPLOAD)
+    assert uploaded.status_code == 201, uploaded.text
+    field = uploaded.json()
+    (job,) = sandbox.train(field["id"], {"goal": [60_000, 20_000]}, [{"algorithm": "qlearning", "episodes": 5, "max_steps": 40, "seed": 0}])
+    home = viewer.state.field
+    wait_for(lambda: field_option(field) in viewer.state.field_labels, 30, "the uploaded field in the list")
+    choose(page, "Field", field_option(field))
+    try:
+        wait_for(lambda: viewer.state.field["id"] == field["id"] and viewer.state.routes.get(job["id"]) and viewer.state.planner_routes, 240, "its routes")
+        page.get_by_text("2024-03-01 00:00 UTC", exact=True).first.wait_for(timeout=15_000)  # the shown time, in the field's units
+        page.get_by_label("Flow arrows", exact=True).uncheck(force=True)  # dark arrows would pass for vessel rims (force: as in open_dropdown)
+        wait_for(lambda: not viewer.gui.layer_on("Flow arrows"), 30, "the arrows hidden")
+        # The route table: when each route leaves and arrives, as UTC dates (the year in the cell's tooltip),
+        # and with lon/lat starts and dates it still fits the window.
+        for header in ("dep.", "arr."):
+            page.get_by_role("columnheader", name=header).first.wait_for(timeout=15_000)
+        rows = viewer.state.route_rows()
+        assert {r.departure for r in rows} == {"2024-03-01 00:00"}
+        page.get_by_role("cell", name="03-01 00:00", exact=True).first.wait_for(timeout=15_000)
+        last_arrival = rows[-1].arrival[5:]  # "2024-03-01 13:27" -> "03-01 13:27"
+        page.get_by_role("cell", name=last_arrival, exact=True).first.wait_for(timeout=15_000)
+        assert page.get_by_role("cell", name="03-01 00:00", exact=True).first.get_attribute("title") == "2024-03-01 00:00 UTC"
+        assert_table_fits(page)
+
+        # At the first time the jet runs in the south; the vessels are at their starts.
+        jet, at_start = look(page, viewer, client)
+        assert abs(jet - row_of_lat(page, viewer, client, JET_LATS[0])) < 25
+
+        # The slider to its end: the field is the last snapshot's (the jet in the north) and the vessels move on.
+        thumb, _ = time_slider(page)
+        thumb.focus()
+        page.keyboard.press("End")
+        wait_for(lambda: viewer.state.time == viewer.state.axis.last, 30, "the slider's end")
+        jet, at_end = look(page, viewer, client)
+        assert abs(jet - row_of_lat(page, viewer, client, JET_LATS[2])) < 25
+        assert max(np.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(at_start, at_end, strict=True)) > 50
+
+        # Typed into the slider's box: a day in, the jet mid-box; then the routes leave at that time.
+        _, number = time_slider(page)
+        number.fill("24")
+        number.press("Enter")
+        wait_for(lambda: viewer.state.time == viewer.state.axis.from_slider(24), 30, "the slider at 24 h")
+        page.get_by_role("button", name="Depart at this time").click(timeout=90_000)
+        wait_for(lambda: viewer.state.departure == viewer.state.time, 90, "the click on Depart at this time")
+        page.get_by_role("cell", name="03-02 00:00", exact=True).first.wait_for(timeout=120_000)  # the routes asked again
+        with viewer.lock:
+            assert {p["departure"] for p in viewer.state.routes[job["id"]] + viewer.state.planner_routes} == {JET_TIMES[1]}
+        jet, at_departure = look(page, viewer, client)  # leaving now: every vessel is at its start
+        assert abs(jet - row_of_lat(page, viewer, client, JET_LATS[1])) < 25
+        assert np.allclose(at_departure, at_start, atol=1.0)
+    finally:
+        page.get_by_label("Flow arrows", exact=True).check(force=True)
+        choose(page, "Field", field_option(home))
+        wait_for(lambda: viewer.state.field["id"] == home["id"] and viewer.state.routes, 60, "the first field again")

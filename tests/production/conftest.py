@@ -24,7 +24,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.integration.conftest import FAST, Process, Server, free_port
+from tests.integration.conftest import FAST, Process, Server, descendants, free_port
 
 RAY = str(Path(sys.executable).with_name("ray"))
 GOAL = [110, 90]
@@ -113,7 +113,7 @@ class RayHead:
     def task_processes(self, name: str) -> list[int]:
         """Pids of this cluster's Ray worker processes now executing task ``name`` (``ray::name``)."""
         found = []
-        for pid in _descendants(self.proc.pid):
+        for pid in descendants(self.proc.pid):
             try:
                 title = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0].decode(errors="replace")
             except OSError:
@@ -123,32 +123,16 @@ class RayHead:
         return found
 
     def stop(self) -> None:
-        pids = _descendants(self.proc.pid)
+        pids = descendants(self.proc.pid)
         try:
             os.killpg(self.proc.pid, signal.SIGTERM)
-            self.proc.wait(15)  # whatever is still up after that is killed below
+            self.proc.wait(5)  # whatever is still up after that is killed below
         except (ProcessLookupError, subprocess.TimeoutExpired):
             pass
         for pid in pids:  # anything of ours that left the process group
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         shutil.rmtree(self.temp_dir, ignore_errors=True)
-
-
-def _descendants(root: int) -> list[int]:
-    children: dict[int, list[int]] = {}
-    for stat in glob.glob("/proc/[0-9]*/stat"):
-        try:
-            fields = Path(stat).read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        children.setdefault(int(fields[1]), []).append(int(stat.split("/")[2]))
-    out, stack = [], [root]
-    while stack:
-        for child in children.get(stack.pop(), []):
-            out.append(child)
-            stack.append(child)
-    return out
 
 
 @pytest.fixture(scope="session")

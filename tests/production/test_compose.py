@@ -5,6 +5,7 @@ env wiring, scalable workers and loopback-only ports."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -29,16 +30,28 @@ def compose_command() -> list[str] | None:
     return None
 
 
-def compose_config(*args: str) -> dict[str, Any]:
+TOKEN = "test-ray-token"
+
+
+def compose_config(*args: str, env: dict[str, str] | None = None) -> dict[str, Any]:
     command = compose_command()
     if command is None:
         pytest.skip("no Docker Compose v2 CLI (docker compose / docker-compose)")
-    done = subprocess.run(
-        [*command, "-f", str(DOCKER / "compose.yaml"), *args, "config", "--format", "json"], capture_output=True, text=True, timeout=60
-    )
+    done = run_compose(command, *args, "config", "--format", "json", env=env)
     assert done.returncode == 0, done.stderr
     config: dict[str, Any] = json.loads(done.stdout)
     return config
+
+
+def run_compose(command: list[str], *args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """``docker compose -f docker/compose.yaml ARGS`` with RAY_AUTH_TOKEN set (unless ``env`` says otherwise)."""
+    return subprocess.run(
+        [*command, "-f", str(DOCKER / "compose.yaml"), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env if env is not None else {**os.environ, "RAY_AUTH_TOKEN": TOKEN},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -74,14 +87,22 @@ def test_env_wiring(services: dict[str, Any]) -> None:
     assert services["viewer"]["environment"]["FLOWROUTE_API"] == "http://api:8000"
 
 
+def test_ray_nodes_share_one_auth_token(services: dict[str, Any]) -> None:
+    """Ray 2.61 refuses `ray start` without a token: the head and every worker get the same one,
+    and the file refuses to configure without it rather than start a cluster that cannot form."""
+    assert services["ray-head"]["environment"]["RAY_AUTH_TOKEN"] == TOKEN
+    assert services["worker"]["environment"]["RAY_AUTH_TOKEN"] == TOKEN
+    assert compose_config("--profile", "gpu")["services"]["worker-gpu"]["environment"]["RAY_AUTH_TOKEN"] == TOKEN
+    missing = run_compose(compose_command() or [], "config", env={k: v for k, v in os.environ.items() if k != "RAY_AUTH_TOKEN"})
+    assert missing.returncode != 0 and "RAY_AUTH_TOKEN" in missing.stderr
+
+
 def test_workers_scale_and_ports_stay_on_loopback(services: dict[str, Any]) -> None:
     assert "container_name" not in services["worker"] and "ports" not in services["worker"]
     published = {name: s.get("ports", []) for name, s in services.items() if s.get("ports")}
     assert set(published) == {"api", "viewer"}
     assert all(p["host_ip"] == "127.0.0.1" for ports in published.values() for p in ports)
-    scaled = subprocess.run(
-        [*(compose_command() or []), "-f", str(DOCKER / "compose.yaml"), "config", "--services"], capture_output=True, text=True
-    )
+    scaled = run_compose(compose_command() or [], "config", "--services")
     assert "worker" in scaled.stdout.split()
 
 

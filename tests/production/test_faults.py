@@ -20,8 +20,8 @@ from tests.production.conftest import GOAL, Cluster, PrivatePostgres, RayHead, j
 
 pytestmark = [pytest.mark.production, pytest.mark.timeout(150)]
 
-LONG = 60_000
-"""Episodes of a job that is still training when the fault strikes (tens of seconds here)."""
+LONG = 30_000
+"""Episodes of a job that is still training when the fault strikes (seconds here; a retry trains them all again)."""
 
 
 def worker_pid(worker_id: str | None) -> int:

@@ -24,7 +24,7 @@ def test_bounded_soak_has_no_5xx_and_flat_memory(postgres: PrivatePostgres, ray_
         field_id, job_id = prepare(cluster.url, episodes=1500, timeout=90)
         pids = {"api": api.proc.pid, "worker": worker.proc.pid}
         result = asyncio.run(run_load(cluster.url, field_id, job_id, SUBMISSIONS, QUERIES, CLIENTS, pids))
-        assert result.statuses == {202: SUBMISSIONS, 200: QUERIES} and not result.transport_errors
+        assert result.statuses == {202: SUBMISSIONS, 200: QUERIES} and not result.transport_errors, result.transport_errors
         assert wait_jobs(cluster.url, result.job_ids, timeout=90) == {"succeeded": SUBMISSIONS}
         for name in pids:
             warm = result.rss_at_warmup(name)

@@ -57,6 +57,8 @@ def test_plan_json() -> None:
     (route,) = json.loads(run.stdout)
     assert route["reached"] and route["effort_ratio"] == 1
     assert 48 < route["effort"] < 54  # calibration: 52.9 to the goal point, a bit less to the goal disc
+    # The lattice it searched: a sixth of the 3 m step on the paper's 120 x 100 m box.
+    assert route["lattice"] == {"cell_m": 0.5, "cell_per_step": 0.1667, "nodes": 241 * 201, "headings": 32, "coarsened": False}
 
 
 def test_evaluate_on_perturbed_field(qpolicy: Path) -> None:

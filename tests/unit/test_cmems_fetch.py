@@ -58,8 +58,14 @@ class FakeToolbox:
         if self.result is None:
             return None
         ds = xr.open_dataset(self.source)
-        t = np.datetime64(kwargs["start_datetime"].replace(tzinfo=None))
-        ds = ds.sel(time=[t], method="nearest").sel(depth=[kwargs["minimum_depth"]], method="nearest")
+        t0, t1 = (np.datetime64(kwargs[k].replace(tzinfo=None)) for k in ("start_datetime", "end_datetime"))
+        if t0 == t1:
+            ds = ds.sel(time=[t0], method="nearest")
+        else:  # "outside" widens a range to the steps bracketing it (none past the data's ends)
+            times = ds.time.values
+            first = max(0, int(np.searchsorted(times, t0, side="right")) - 1)
+            ds = ds.isel(time=slice(first, max(first + 1, int(np.searchsorted(times, t1, side="left")) + 1)))
+        ds = ds.sel(depth=[kwargs["minimum_depth"]], method="nearest")
         lon, lat = ds.longitude.values, ds.latitude.values
         i0 = max(0, int(np.searchsorted(lon, kwargs["minimum_longitude"] + 1e-6)) - 1)
         i1 = int(np.searchsorted(lon, kwargs["maximum_longitude"] - 1e-6)) + 1

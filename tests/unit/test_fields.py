@@ -36,7 +36,7 @@ def test_superposition_and_compiled_kernel_agree() -> None:
     total = sum(LambField(field.bounds, (v,)).velocity(points) for v in vortices)
     assert np.allclose(field.velocity(points), total, atol=1e-14)
     a = World(field, (110, 90), Vessel()).arrays
-    compiled = np.array([k.flow_at(a.vort, a.grid, a.ggeom, x, y) for x, y in points])
+    compiled = np.array([k.flow_at(a, x, y, 0.0) for x, y in points])
     assert np.allclose(compiled, field.velocity(points), atol=1e-12)
 
 
@@ -49,7 +49,7 @@ def test_bilinear_sampling_is_exact_on_a_linear_field() -> None:
     expected = np.column_stack([0.3 + 0.02 * points[:, 0] - 0.05 * points[:, 1], -0.1 + 0.04 * points[:, 0] + 0.01 * points[:, 1]])
     assert np.allclose(field.velocity(points), expected, atol=1e-12)
     a = World(field, (10, 6), Vessel(step_length=1.0)).arrays
-    compiled = np.array([k.flow_at(a.vort, a.grid, a.ggeom, px, py) for px, py in points])
+    compiled = np.array([k.flow_at(a, px, py, 0.0) for px, py in points])
     assert np.allclose(compiled, expected, atol=1e-12)
 
 
@@ -92,5 +92,8 @@ def test_geo_frame_round_trip_and_scale() -> None:
     lonlat = np.array([[-50.0, -30.0], [-40.0, -25.0], [-45.0, -27.5]])
     assert np.allclose(frame.to_lonlat(frame.to_xy(lonlat)), lonlat)
     assert frame.to_xy(lonlat)[2] == pytest.approx([0.0, 0.0])
-    # One degree of latitude is about 111.2 km.
-    assert frame.to_xy(np.array([[-45.0, -26.5]]))[0, 1] == pytest.approx(111_195, rel=1e-3)
+    # One degree of latitude north of the centre is its WGS84 meridian arc on the ground
+    # (pyproj.Geod(ellps="WGS84").inv(-45, -27.5, -45, -26.5): 110,803.5 m); the frame is conformal, k < 1 towards the equator.
+    north = frame.to_xy(np.array([[-45.0, -26.5]]))
+    assert frame.ground_length(np.zeros((1, 2)), north)[0] == pytest.approx(110_803.5, rel=1e-5)
+    assert north[0, 1] < 110_803.5

@@ -14,7 +14,6 @@ from app.domain.navigation.paths import PathResult
 from app.domain.navigation.vessel import Vessel
 from app.domain.navigation.world import World
 
-KM_PER_DEG = np.deg2rad(1.0) * 6_371_008.8 / 1000
 SQUARE = [[-45.2, -27.2], [-45.0, -27.2], [-45.0, -27.0], [-45.2, -27.0], [-45.2, -27.2]]
 
 
@@ -32,8 +31,10 @@ def test_lonlat_round_trip_and_scale() -> None:
     assert (frame.lon0, frame.lat0) == (-45.0, -27.5)
     xy = lonlat_to_xy(frame, [[-45.0, -27.5], [-44.0, -27.5], [-45.0, -26.5], [315.0, -27.5]], "starts", many=True)
     np.testing.assert_allclose(xy[0], [0, 0], atol=1e-9)
-    assert xy[1, 0] / 1000 == pytest.approx(KM_PER_DEG * np.cos(np.deg2rad(-27.5)))
-    assert xy[2, 1] / 1000 == pytest.approx(KM_PER_DEG)
+    # A degree east along the centre parallel and a degree north of the centre: their WGS84 geodesic lengths
+    # (pyproj.Geod(ellps="WGS84").inv: 98,811.9 m and 110,803.5 m), the frame being true to scale at its centre.
+    assert xy[1, 0] == pytest.approx(98_811.9, rel=1e-5)  # the parallel's arc, 0.2 m longer than the geodesic
+    assert frame.ground_length(xy[0], xy[2])[0] == pytest.approx(110_803.5, rel=1e-5)
     np.testing.assert_allclose(xy[3], xy[0], atol=1e-6)  # 315 E is 45 W
     back = xy_to_lonlat(frame, xy)
     np.testing.assert_allclose(back[:3], [[-45.0, -27.5], [-44.0, -27.5], [-45.0, -26.5]], atol=1e-9)
@@ -139,3 +140,24 @@ def test_resolve_geographic_keys() -> None:
     with pytest.raises(InvalidInput) as err:
         resolve_geographic_keys({"goal_lonlat": [-45, -27], "bounds": {}})
     assert err.value.field == "scenario.field.bbox"
+
+
+def test_one_adapter_wraps_clips_and_refuses_outside() -> None:
+    from app.domain.fields.base import Bounds
+    from app.domain.geo import parse_obstacles
+
+    box = BBox(-46, -28, -44, -26)
+    frame = box.frame
+    island = [[p[0] + 360.0, p[1]] for p in SQUARE]  # 0-360 longitudes
+    (wrapped,) = parse_obstacles({"type": "Polygon", "coordinates": [island]}, frame)
+    np.testing.assert_allclose(wrapped, frame.to_xy(np.array(SQUARE[:-1])), atol=1e-6)
+
+    bounds = Bounds(0, 100, 0, 100)
+    (clipped,) = parse_obstacles([[[-1e9, 40], [1e9, 40], [1e9, 60], [-1e9, 60]]], None, bounds)
+    assert np.abs(clipped).max() <= 101
+    with pytest.raises(InvalidInput) as err:
+        parse_obstacles([[[0, 0], [1, 0], [1, 1]], [[200, 200], [300, 200], [300, 300]]], None, bounds)
+    assert err.value.field == "obstacles[1]"
+    with pytest.raises(InvalidInput) as err:
+        parse_obstacles({"type": "Polygon", "coordinates": [[[0, 0, 0, 0], [1, 0], [1, 1], [0, 0]]]}, None, bounds)
+    assert err.value.field == "obstacles.coordinates[0][0]"

@@ -29,9 +29,18 @@ SCENARIO = {
 }
 
 
+DRIFTING = {**SCENARIO, "name": "gym-drifting", "vortices": [{"x": 15, "y": 15, "delta": 4, "gamma": 8, "drift": [0.2, -0.1]}]}
+WINDOW = (0.0, 40.0)
+
+
 @pytest.fixture(scope="module")
 def scenario() -> Scenario:
     return parse_scenario(SCENARIO)
+
+
+@pytest.fixture(scope="module")
+def drifting() -> Scenario:
+    return parse_scenario(DRIFTING)
 
 
 @pytest.mark.parametrize("observe_flow", [False, True])
@@ -93,10 +102,29 @@ def test_make_vec_uses_the_batched_env(scenario: Scenario) -> None:
 
 
 @pytest.mark.parametrize("observe_flow", [False, True])
-def test_vector_env_equals_single_envs(scenario: Scenario, observe_flow: bool) -> None:
+def test_a_time_varying_field_observes_time_and_departs_in_the_window(drifting: Scenario, observe_flow: bool) -> None:
+    env = NavigationEnv(drifting, observe_flow=observe_flow, departure_window=WINDOW)
+    assert env.observation_space.shape == ((5,) if observe_flow else (3,))
+    check_env(env, skip_render_check=True)
+    departures = [env.reset(seed=s)[0][-1] for s in range(40)]
+    assert min(departures) >= 0.0 and max(departures) <= 40.0 and np.std(departures) > 5.0
+    obs, _ = env.reset(options={"start": [5.0, 20.0], "departure": 30.0})
+    assert obs[-1] == 30.0
+    obs, *_ = env.step(0)  # one step east: 3 m at 1 m/s, 3 s later
+    assert obs[-1] == pytest.approx(33.0)
+    if observe_flow:  # the flow where the vessel is, when it is there
+        np.testing.assert_allclose(obs[2:4], drifting.flow.velocity(np.array([[8.0, 20.0]]), 33.0)[0], rtol=1e-5)
+    assert NavigationEnv(drifting, observe_time=False).observation_space.shape == (2,)
+    with pytest.raises(InvalidInput, match="departure_window"):
+        NavigationEnv(drifting, departure_window=(5.0, 1.0))
+
+
+@pytest.mark.parametrize(("name", "observe_flow"), [("static", False), ("static", True), ("drifting", True)])
+def test_vector_env_equals_single_envs(scenario: Scenario, drifting: Scenario, name: str, observe_flow: bool) -> None:
     n, seed = 6, 11
-    venv = NavigationVectorEnv(n, scenario, "energy", observe_flow)
-    singles = [NavigationEnv(scenario, "energy", observe_flow) for _ in range(n)]
+    world, window = (scenario, None) if name == "static" else (drifting, WINDOW)
+    venv = NavigationVectorEnv(n, world, "energy", observe_flow, departure_window=window)
+    singles = [NavigationEnv(world, "energy", observe_flow, departure_window=window) for _ in range(n)]
     obs, _ = venv.reset(seed=seed)
     np.testing.assert_array_equal(obs, np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]))
     rng = np.random.default_rng(0)

@@ -33,8 +33,8 @@ def _assert_truth(field, level: int = 0, step: int = 0) -> None:  # type: ignore
     lon, lat = _node_lonlat(field)
     u, v = truth(lon, lat, level, step)
     water = ~field.land_mask
-    np.testing.assert_allclose(field.u[water], u[water], atol=2e-3)
-    np.testing.assert_allclose(field.v[water], v[water], atol=2e-3)
+    np.testing.assert_allclose(field.u[0][water], u[water], atol=2e-3)
+    np.testing.assert_allclose(field.v[0][water], v[water], atol=2e-3)
 
 
 def test_subset_output_surface_nearest_time_and_exact_box(tmp_path: Path) -> None:
@@ -48,7 +48,7 @@ def test_subset_output_surface_nearest_time_and_exact_box(tmp_path: Path) -> Non
     assert geo is not None
     corners = geo.to_lonlat(np.array([[b.x_min, b.y_min], [b.x_max, b.y_max]]))
     np.testing.assert_allclose(corners, [[-45.5, -27.5], [-44.5, -27.0]], atol=1e-9)
-    assert field.u.shape == meta.shape == (7, 13)
+    assert field.u.shape[1:] == meta.shape == (7, 13)
     _assert_truth(field, level=0, step=1)
     # The one land node is land after regridding, and only it.
     assert field.land_mask.sum() == 1
@@ -114,7 +114,7 @@ def test_coast_water_keeps_its_flow(tmp_path: Path) -> None:
     assert np.all(field.land_mask == (lon < -45.0 - STEP / 2))
     assert 0.3 < meta.land_fraction < 0.6
     # Water next to land is not dragged toward zero by the NaN corners.
-    first_water = field.u[:, np.argmax(~field.land_mask[0])]
+    first_water = field.u[0][:, np.argmax(~field.land_mask[0])]
     assert np.all(np.isfinite(first_water)) and np.all(first_water > 0.25)
 
 
@@ -143,6 +143,14 @@ def test_unusable_requests_name_the_field(tmp_path: Path, box: list[float], time
     with pytest.raises(InvalidInput) as err:
         open_current_file(path, box, time, depth, max_cells)
     assert err.value.field == field
+
+
+def test_cap_refusal_names_the_settings_that_lift_it(tmp_path: Path) -> None:
+    path = write_currents(tmp_path / "f.nc")
+    with pytest.raises(InvalidInput) as err:
+        open_current_file(path, BOX, "2024-03-01T12:00", None, 50)
+    for setting in ("FLOWROUTE_MAX_FIELD_CELLS", "field.max_cells", "--max-cells"):
+        assert setting in err.value.reason
 
 
 def test_all_land_region_is_refused(tmp_path: Path) -> None:
@@ -202,7 +210,9 @@ def test_shared_glorys_file() -> None:
     assert meta.dataset_id == "cmems_mod_glo_phy_my_0.083_P1D-m"
     assert meta.attributes["source"] == "MERCATOR GLORYS12V1"
     assert meta.land_fraction == pytest.approx(0.117, abs=0.002)
-    assert meta.max_speed == pytest.approx(1.605, abs=0.002)
+    # 1.605 m/s at the native nodes; the frame's rows are evenly spaced in Mercator northing, so they fall
+    # up to a third of a row between native rows here, and the sharpest peak is interpolated down.
+    assert meta.max_speed == pytest.approx(1.506, abs=0.002)
     # Land sits in the west (the Brazilian coast), open ocean in the east.
     assert field.land_mask[:, 0].mean() > 0.5 and field.land_mask[:, -1].sum() == 0
 

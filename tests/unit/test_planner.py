@@ -89,3 +89,23 @@ def test_exp2_routes_are_collision_free() -> None:
     # The islands force detours: every route costs at least the obstacle-free optimum.
     free = Planner(World(scenario.flow, scenario.goal, scenario.vessel)).routes(scenario.starts)
     assert all(r.effort >= f.effort * 0.999 for r, f in zip(routes, free, strict=True))
+
+
+def test_basin_lattice_keeps_a_quarter_step() -> None:
+    """A 70 x 35 degree box (about 5,950 x 3,890 km) with 20 km steps: cell <= step / 4 (SPEC 2), not coarsened."""
+    from app.domain.algorithms.planner import PlannerConfig, _lattice_cell
+
+    cell = _lattice_cell(5.95e6, 3.89e6, 20_000.0, PlannerConfig())
+    assert cell <= 5_000.0
+    assert (5.95e6 / cell + 1) * (3.89e6 / cell + 1) <= PlannerConfig().max_nodes
+
+
+def test_coarsening_is_reported() -> None:
+    from app.domain.algorithms.planner import PlannerConfig
+
+    world = World(uniform_field(0.0, 0.0), (35.0, 25.0), Vessel(step_length=3.0))
+    fine = Planner(world).lattice
+    assert fine.cell_per_step == pytest.approx(1 / 6) and not fine.coarsened
+    coarse = Planner(world, PlannerConfig(fine_nodes=500, max_nodes=1000)).lattice
+    assert coarse.coarsened and coarse.cell_per_step > 0.25 and coarse.nx * coarse.ny <= 1000
+    assert Planner(world, PlannerConfig(fine_nodes=500, max_nodes=100_000)).lattice.cell_per_step == pytest.approx(0.25)

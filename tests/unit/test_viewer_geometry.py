@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
-from app.domain.fields.gridded import GriddedField
 from app.domain.fields.projection import GeoFrame
 from frontend import geometry as geo
 
@@ -45,7 +46,7 @@ def test_grid_from_json_turns_land_into_nan() -> None:
     body["u"][0][0] = 0.0  # a land cell sent as 0 instead of null is still land
     body["land"][0][0] = True
     grid = geo.FieldGrid.from_json(body)
-    assert np.isnan(grid.flow.u[3:6, 4:9]).all() and np.isnan(grid.flow.u[0, 0])
+    assert np.isnan(grid.u[3:6, 4:9]).all() and np.isnan(grid.u[0, 0])
     assert np.isnan(grid.speed).sum() == land.sum() + 1
     assert grid.v_fm == 0.5
 
@@ -59,7 +60,7 @@ def test_speed_image_colours_rows_south_first_and_paints_land() -> None:
     x, y = np.linspace(0, 120, 13), np.linspace(0, 100, 11)
     u = np.tile(y[:, None] / 100.0, (1, x.size))  # speed grows northwards, 0 .. 1 m/s
     u[5, 6] = np.nan
-    grid = geo.FieldGrid(GriddedField(x, y, u, np.zeros_like(u)), v_fm=1.0, bounds=BOUNDS)
+    grid = geo.FieldGrid(x, y, u, np.zeros_like(u), v_fm=1.0, bounds=BOUNDS)
     img = geo.speed_image(grid)
     assert img.shape == (11, 13, 4) and img.dtype == np.uint8 and (img[..., 3] == 255).all()
     assert tuple(img[0, 0, :3]) == tuple(geo.colormap_rgb(0.0))  # row 0 is the south edge: slowest
@@ -166,17 +167,6 @@ def test_route_segments_chain_the_points() -> None:
     assert lifted[1, 1, 2] == pytest.approx(3.1)
 
 
-def test_cumulative_effort_matches_the_closed_form_in_uniform_flow() -> None:
-    grid = geo.FieldGrid.from_json(grid_json(0.3, 0.0))
-    east = np.column_stack([np.linspace(10, 40, 11), np.full(11, 50.0)])
-    # going with a 0.3 m/s current at 1 m/s over ground: thrust 0.7 m/s for 30 s -> 0.49 * 30
-    assert geo.cumulative_effort(east, grid.flow, speed=1.0)[-1] == pytest.approx(0.49 * 30.0)
-    north = np.column_stack([np.full(5, 50.0), np.linspace(10, 30, 5)])
-    # crossing it: thrust (-0.3, 1) for 20 s
-    profile = geo.cumulative_effort(north, grid.flow, speed=1.0)
-    assert profile == pytest.approx(np.linspace(0, 1.09 * 20.0, 5))
-
-
 def test_route_colours_are_distinct_and_stable() -> None:
     keys = [(a, r) for a in ("sarsa", "qlearning", "dqn", "dueling_dqn") for r in ("energy", "lan")]
     colours = {geo.route_color(a, r) for a, r in keys}
@@ -191,29 +181,61 @@ def test_axis_labels_in_meters_and_lon_lat() -> None:
     frame = GeoFrame(lon0=-42.0, lat0=-24.0)
     (x0, y0), (x1, y1) = frame.to_xy(np.array([[-45.0, -26.5], [-39.0, -21.5]]))
     bounds = {"x_min": x0, "x_max": x1, "y_min": y0, "y_max": y1}
-    geo_labels = dict((text, pos) for pos, text in geo.axis_labels(bounds, {"lon0": -42.0, "lat0": -24.0}))
+    # /grid's lon and lat of the lattice, as the API computes them (the viewer has no projection of its own)
+    xs, ys = np.linspace(x0, x1, 31), np.linspace(y0, y1, 26)
+    lon = frame.to_lonlat(np.column_stack([xs, np.zeros_like(xs)]))[:, 0]
+    lat = frame.to_lonlat(np.column_stack([np.zeros_like(ys), ys]))[:, 1]
+    nan = np.zeros((26, 31))
+    grid = geo.FieldGrid(xs, ys, nan, nan, v_fm=1.0, bounds=bounds, lon=lon, lat=lat)
+    geo_labels = dict((text, pos) for pos, text in geo.axis_labels(bounds, grid))
     assert {"44°W", "42°W", "40°W", "26°S", "22°S"} <= set(geo_labels)
     assert geo_labels["42°W"][0] == pytest.approx(0.0, abs=1e-6)  # the frame's centre meridian is x = 0
-    assert geo_labels["24°S"][1] == pytest.approx(0.0, abs=1e-6)
+    # Latitude is not linear in the conformal frame's y: between the 26 samples it is within metres.
+    assert geo_labels["24°S"][1] == pytest.approx(0.0, abs=10.0)
+
+
+def test_points_read_in_lon_lat_or_metres_with_sensible_digits() -> None:
+    assert geo.format_point((165712.3456, -225401.9)) == "165.71 km, -225.4 km"
+    assert geo.format_point((12.345678, 80.0)) == "12.35 m, 80 m"
+    frame = GeoFrame(lon0=-42.0, lat0=-24.0)
+    xs, ys = np.linspace(-3e5, 3e5, 241), np.linspace(-2e5, 2e5, 161)  # as /grid samples a field: 240 cells along the longer side
+    lon = frame.to_lonlat(np.column_stack([xs, np.zeros_like(xs)]))[:, 0]
+    lat = frame.to_lonlat(np.column_stack([np.zeros_like(ys), ys]))[:, 1]
+    grid = geo.FieldGrid(xs, ys, np.zeros((161, 241)), np.zeros((161, 241)), v_fm=1.0, bounds=BOUNDS, lon=lon, lat=lat)
+    (want,) = frame.to_lonlat(np.array([[1e5, -5e4]]))
+    assert geo.format_point((1e5, -5e4), grid) == f"{abs(want[0]):.4f}°W, {abs(want[1]):.4f}°S"
 
 
 def test_route_table_lists_every_metric() -> None:
     rows = [
-        geo.RouteRow("qlearning/energy s0", (10.0, 20.0), 123.4, 150.0, 141.0, 47, True, 1.12),
-        geo.RouteRow("planner", (10.0, 20.0), 110.2, 3 * 86400.0, 2.5e5, 40, True, 1.0),
+        geo.RouteRow("qlearning/energy s0", "10 m, 20 m", "0 s", "2.5 min", 123.4, 150.0, 141.0, 47, True, 1.12),
+        geo.RouteRow("planner", "10 m, 20 m", "2016-09-14 12:00", "2016-09-17 12:00", 123456.4, 3 * 86400.0, 2.5e5, 40, True, 1.0),
     ]
-    md = geo.route_table_markdown(rows)
-    header, _rule, first, second = md.splitlines()
-    for column in ("effort", "time", "distance", "steps", "reached", "effort ratio"):
-        assert column in header
-    assert "| 123.4 |" in first and "2.5 min" in first and "141 m" in first and "| 47 |" in first and "yes" in first and "1.120" in first
-    assert "3 d" in second and "250 km" in second
-    assert "click" in geo.route_table_markdown([])
+    table = geo.route_table_html(rows)
+    header, first, second = table.split("<tr>")[1:]
+    heads = re.findall(r'<th title="([^"]*)"[^>]*>([^<]*)</th>', header)
+    assert [h for _, h in heads] == ["route", "start", "dep.", "arr.", "effort (m²/s)", "time", "dist.", "steps", "reached", "effort ratio"]
+    tips = dict((h, tip) for tip, h in heads)  # the short headers say in full what they are, with units
+    assert "departure" in tips["dep."] and "UTC" in tips["dep."] and "arrival" in tips["arr."] and "distance sailed" in tips["dist."]
+    cells = lambda row: [re.sub("<[^>]+>", "", c.split(">", 1)[1]) for c in row.split("</td>")[:-1]]  # noqa: E731
+    assert cells(first)[2:] == ["0 s", "2.5 min", "123.4", "2.5 min", "141 m", "47", "yes", "1.120"]
+    # UTC times lose their year in the cell (kept in its tooltip); a 6-digit effort reads as a whole number.
+    assert cells(second)[2:5] == ["09-14 12:00", "09-17 12:00", "123456"] and cells(second)[5:7] == ["3 d", "250 km"]
+    assert 'title="2016-09-14 12:00 UTC"' in second and 'title="2016-09-17 12:00 UTC"' in second
+    assert "click" in geo.route_table_html([])
 
 
 def test_legend_lists_labels_with_colours() -> None:
     legend = geo.legend_html([("qlearning/energy", (230, 57, 70)), ("planner <ref>", (255, 255, 255))])
     assert "rgb(230,57,70)" in legend and "planner &lt;ref&gt;" in legend
+
+
+def test_the_shared_episode_axis_has_no_nan_for_any_curve() -> None:
+    # the API's curves start at episode 1; an axis from 0 gave every series a leading NaN (a blank chart)
+    axis = geo.shared_episode_axis([[1, 50, 100], [1, 80]])
+    assert axis[0] == 1 and axis[-1] == 80
+    assert np.isfinite(geo.resample_curve([1, 50, 100], [0.0, 1.0, 2.0], axis)).all()
+    assert geo.shared_episode_axis([]).shape == (1,)
 
 
 def test_curves_on_a_shared_axis_and_seed_bands() -> None:

@@ -6,9 +6,12 @@ from typing import Any
 
 from fastapi import APIRouter, status
 
-from app.api.deps import SessionDep, SettingsDep
+from app.api.deps import RoutesDep, SessionDep, SettingsDep
 from app.schemas.jobs import BatchCreate, BatchCreated, BatchPublic
 from app.services import batches as svc
+from app.services.errors import NotFound
+from app.storage import queue
+from app.storage.models import BatchRecord
 
 router = APIRouter(prefix="/v1/batches", tags=["batches"])
 
@@ -21,6 +24,18 @@ def submit_batch(body: BatchCreate, session: SessionDep, settings: SettingsDep) 
 
 
 @router.get("/{batch_id}", response_model=BatchPublic)
-def get_batch(batch_id: str, session: SessionDep) -> Any:
-    """Status counts, the jobs, and per (algorithm, reward) the converged-return statistics once all its seeds succeeded."""
-    return svc.get_batch(session, batch_id)
+def get_batch(batch_id: str, session: SessionDep, routes: RoutesDep) -> Any:
+    """Status counts, the jobs, and per (algorithm, reward), once all its seeds succeeded, the converged-return
+    statistics and, from the field's default starts, effort, effort_ratio and goal rate over seeds (mean, 95 % CI)."""
+    return svc.get_batch(session, batch_id, routes)
+
+
+@router.delete("/{batch_id}", response_model=BatchPublic)
+def cancel_batch(batch_id: str, session: SessionDep, routes: RoutesDep) -> Any:
+    """Cancel every queued and running job of the batch in one transaction: queued ones at once,
+    running ones within a second or two (their workers stop them). Finished jobs stay as they are."""
+    if session.get(BatchRecord, batch_id) is None:
+        raise NotFound("batch", batch_id)
+    queue.cancel_batch(session, batch_id)
+    session.commit()
+    return svc.get_batch(session, batch_id, routes)

@@ -30,7 +30,8 @@ from app.storage.models import FieldRecord
 router = APIRouter(prefix="/v1/fields", tags=["fields"])
 
 
-UPLOAD_PARTS = frozenset({"source", "name", "file", "bbox", "time", "depth"})
+MAX_NAME_CHARS = 200
+UPLOAD_PARTS = frozenset({"source", "name", "file", "bbox", "time", "time_start", "time_end", "depth"})
 
 CREATE_BODY = {
     "requestBody": {
@@ -46,6 +47,8 @@ CREATE_BODY = {
                         "file": {"type": "string", "format": "binary", "description": "a NetCDF file (netCDF-3 or netCDF-4)"},
                         "bbox": {"type": "string", "description": "LON_MIN,LAT_MIN,LON_MAX,LAT_MAX (or a JSON list)"},
                         "time": {"type": "string", "description": "ISO-8601; optional when the file has one step"},
+                        "time_start": {"type": "string", "description": "ISO-8601: a window's start (instead of time), with time_end"},
+                        "time_end": {"type": "string", "description": "ISO-8601: keep every time step from time_start to this"},
                         "depth": {"type": "number", "description": "m; default the surface level"},
                         "name": {"type": "string", "maxLength": 200},
                     },
@@ -95,6 +98,10 @@ async def _upload_request(request: Request, max_bytes: int) -> tuple[dict[str, A
             data = await value.read()
         elif isinstance(value, str) and value.strip():
             fields[key] = value.strip()
+    if len(fields.get("name", "")) > MAX_NAME_CHARS:
+        raise InvalidInput("name", f"at most {MAX_NAME_CHARS} characters")
+    if any("\x00" in value for value in fields.values()):
+        raise InvalidInput(next(k for k, v in fields.items() if "\x00" in v), "contains a NUL character")
     if fields.setdefault("source", "netcdf") != "netcdf":
         raise InvalidInput("source", "a multipart upload creates a 'netcdf' field; other sources take a JSON body")
     if "bbox" in fields and fields["bbox"].startswith("["):
@@ -140,7 +147,7 @@ async def create_field(request: Request, session: SessionDep, settings: Settings
         if body.get("source") == gridded.CMEMS.name:
             work = partial(gridded.create_cmems_field, session, settings, body)
         else:
-            work = partial(svc.create_field, session, body)
+            work = partial(svc.create_field, session, body, "", settings.max_field_samples)
     record, created = await run_in_threadpool(_commit, session, work)
     if not created:
         response.status_code = status.HTTP_200_OK
@@ -164,9 +171,11 @@ def get_grid(
     session: SessionDep,
     nx: int | None = Query(None, ge=2, le=MAX_GRID_SAMPLES),
     ny: int | None = Query(None, ge=2, le=MAX_GRID_SAMPLES),
+    time: str | None = Query(None, max_length=64, description="ISO-8601 on a geographic field, s on a metric one; default: the first time"),
 ) -> Any:
-    """u, v (m/s) and the land mask on an ny x nx lattice (default: the field's grid_shape)."""
-    return svc.sample_grid(session, svc.get_field(session, field_id), nx, ny)
+    """u, v (m/s) and the land mask on an ny x nx lattice (default: the field's grid_shape) at a time
+    (linear between snapshots, held at the first before it and the last after it)."""
+    return svc.sample_grid(session, svc.get_field(session, field_id), nx, ny, time)
 
 
 @router.post("/{field_id}/plan", response_model=PathsOut, responses=ROUTE_DOCUMENTS)
@@ -176,4 +185,4 @@ def plan(
     """The full-knowledge planner's minimum-effort routes (effort_ratio 1), no training needed; JSON, GeoJSON or GPX."""
     fmt = negotiate(request, format_)
     check_obstacles(settings, body.obstacles)
-    return route_document(routes.field_plan(session, field_id, body), fmt, "planner")
+    return route_document(routes.field_plan(session, field_id, body), fmt, "planner", {"strategy": body.strategy})

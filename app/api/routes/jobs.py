@@ -8,10 +8,10 @@ from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from app.api.deps import RoutesDep, SessionDep, SettingsDep
-from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, route_document
+from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, require_finite, route_document
 from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.jobs import CurveOut, JobCreate, JobPublic
-from app.schemas.paths import EvaluationOut, EvaluationRequest, PathsOut, PathsRequest
+from app.schemas.paths import UNITS, EvaluationOut, EvaluationRequest, PathsOut, PathsRequest
 from app.services import jobs as svc
 from app.services.errors import Conflict
 from app.storage.blobs import OCTET_STREAM, get_blob
@@ -19,8 +19,8 @@ from app.storage.models import JobStatus
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
-INLINE_STARTS = 8
-"""Path queries up to this many starts on a loaded job skip the thread pool (see ``job_paths``)."""
+INLINE_POINTS = 8 * 200
+"""Path queries of up to this many route points (starts x max_steps) on a loaded job skip the thread pool (see ``job_paths``)."""
 
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobPublic)
@@ -86,10 +86,10 @@ async def job_paths(job_id: str, body: PathsRequest, routes: RoutesDep, request:
     fmt = negotiate(request, format_)
 
     def answer() -> Response:
-        paths, algorithm = routes.job_paths(job_id, body.starts, body.starts_lonlat)
-        return route_document(paths, fmt, algorithm)
+        paths, algorithm = routes.job_paths(job_id, body.starts, body.starts_lonlat, body.departure, body.strategy)
+        return route_document(paths, fmt, algorithm, {"strategy": body.strategy})
 
-    if len(body.starts or body.starts_lonlat or ()) <= INLINE_STARTS and routes.is_warm(job_id):
+    if routes.is_warm(job_id, len(body.starts or body.starts_lonlat or ()), INLINE_POINTS):
         return answer()
     return await run_in_threadpool(answer)
 
@@ -97,5 +97,6 @@ async def job_paths(job_id: str, body: PathsRequest, routes: RoutesDep, request:
 @router.post("/{job_id}/evaluations", response_model=EvaluationOut)
 def evaluate(job_id: str, body: EvaluationRequest, routes: RoutesDep) -> Any:
     """Zero-shot: the frozen policy on the field with one vortex moved (paper Exp 3/4)."""
-    paths, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts)
-    return {"paths": paths, "field": field}
+    paths, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts, body.starts_lonlat)
+    require_finite(paths)
+    return {"units": UNITS, "paths": paths, "field": field}

@@ -11,12 +11,12 @@ from app.domain.fields.base import Bounds
 
 
 class QNetwork(nn.Module):
-    """Position (2,) normalised to [-1, 1] -> 16 Q-values."""
+    """Position (2,) normalised to [-1, 1], and on time-varying fields the normalised time (``n_inputs`` 3) -> 16 Q-values."""
 
-    def __init__(self, n_actions: int = 16, hidden: int = 64, n_hidden: int = 2, dueling: bool = False) -> None:
+    def __init__(self, n_actions: int = 16, hidden: int = 64, n_hidden: int = 2, dueling: bool = False, n_inputs: int = 2) -> None:
         super().__init__()
         layers: list[nn.Module] = []
-        width = 2
+        width = n_inputs
         for _ in range(n_hidden):
             layers += [nn.Linear(width, hidden), nn.ReLU()]
             width = hidden

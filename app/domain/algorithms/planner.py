@@ -1,7 +1,11 @@
 """Full-knowledge minimum-effort routes: Dijkstra on a fine lattice (SPEC 2).
 
-The lattice has nodes every ``cell`` m (at most a quarter step) and 32 edge directions: the
-primitive offsets with coordinates up to 3 cells. Edge costs are the SPEC 1 effort integral of
+The lattice has nodes every ``cell`` m (a sixth of a step, growing to at most a quarter step on
+large boxes; ``Planner.lattice`` reports the choice) and 32 edge directions: the primitive
+offsets with coordinates up to 3 cells. The search is compiled Dijkstra over compact arrays
+(an indexed heap with decrease-key, int32 links: about 45 bytes a node), and edges of nodes
+far from any obstacle skip the collision test, which is what lets a 70 x 35 degree box keep a
+quarter-step lattice. Edge costs are the SPEC 1 effort integral of
 the straight edge at the vessel's speed, and edges are collision-checked like vessel steps.
 One search runs *backwards* from the goal, so a single run answers any number of starts.
 
@@ -19,13 +23,15 @@ from math import gcd
 
 import numpy as np
 from numba import njit
+from scipy import ndimage
 
 from app.domain.fields.base import FloatArray
 from app.domain.navigation import kernels as k
 from app.domain.navigation.paths import PathResult
 from app.domain.navigation.world import World
 
-MAX_NODES = 600_000
+MAX_NODES = 8_000_000
+"""Lattice nodes a search may use: about 45 bytes each (cost, successor, heap, flags), ~360 MB."""
 
 
 def lattice_offsets(reach: int = 3) -> np.ndarray:
@@ -37,69 +43,93 @@ def lattice_offsets(reach: int = 3) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
-@njit(cache=True)
-def _heap_push(hk, hv, size, key, val):  # type: ignore[no-untyped-def]
-    i = size
-    hk[i] = key
-    hv[i] = val
+# --- the kernels' helpers, called only here (their signatures follow the world's arrays) ---
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _edge_effort(arrays, t, x0, y0, x1, y1):  # type: ignore[no-untyped-def]
+    return k.segment_effort(arrays, x0, y0, x1, y1, t)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _edge_blocked(arrays, x0, y0, x1, y1, spacing):  # type: ignore[no-untyped-def]
+    n_samples = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / spacing))
+    return k.segment_blocked(arrays, x0, y0, x1, y1, n_samples)
+
+
+# --- an indexed binary heap: one slot per node, decrease-key in place (memory O(nodes)) ---
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sift_up(hk, hv, pos, i):  # type: ignore[no-untyped-def]
+    key = hk[i]
+    node = hv[i]
     while i > 0:
         p = (i - 1) >> 1
-        if hk[p] <= hk[i]:
+        if hk[p] <= key:
             break
-        hk[p], hk[i] = hk[i], hk[p]
-        hv[p], hv[i] = hv[i], hv[p]
+        hk[i] = hk[p]
+        hv[i] = hv[p]
+        pos[hv[i]] = i
         i = p
-    return size + 1
+    hk[i] = key
+    hv[i] = node
+    pos[node] = i
 
 
-@njit(cache=True)
-def _heap_pop(hk, hv, size):  # type: ignore[no-untyped-def]
-    key = hk[0]
-    val = hv[0]
-    size -= 1
-    hk[0] = hk[size]
-    hv[0] = hv[size]
-    i = 0
+@njit(cache=True, nogil=True, inline="always")
+def _sift_down(hk, hv, pos, i, size):  # type: ignore[no-untyped-def]
+    key = hk[i]
+    node = hv[i]
     while True:
-        left = 2 * i + 1
-        if left >= size:
+        c = 2 * i + 1
+        if c >= size:
             break
-        c = left
-        if left + 1 < size and hk[left + 1] < hk[left]:
-            c = left + 1
-        if hk[i] <= hk[c]:
+        if c + 1 < size and hk[c + 1] < hk[c]:
+            c += 1
+        if key <= hk[c]:
             break
-        hk[c], hk[i] = hk[i], hk[c]
-        hv[c], hv[i] = hv[i], hv[c]
+        hk[i] = hk[c]
+        hv[i] = hv[c]
+        pos[hv[i]] = i
         i = c
-    return key, val, size
+    hk[i] = key
+    hv[i] = node
+    pos[node] = i
 
 
-@njit(cache=True)
-def _cost_to_goal(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, offsets, free, goal_cost, coll_spacing):  # type: ignore[no-untyped-def]
-    """Backward Dijkstra: ``dist[n]`` = least effort from node n to the goal, ``nxt[n]`` its successor.
+@njit(cache=True, nogil=True)
+def _cost_to_goal(arrays, t, x0, y0, h, nx, ny, offsets, free, clear, goal_cost, coll_spacing):  # type: ignore[no-untyped-def]
+    """Backward Dijkstra: ``dist[n]`` = least effort from node n to the goal, ``nxt[n]`` its successor,
+    every edge costed on the flow at time ``t`` (a static field's only snapshot).
 
     ``goal_cost[n]`` is the effort of the last leg from node n straight to the goal point (inf
-    for nodes not next to it); those nodes seed the search.
+    for nodes not next to it); those nodes seed the search. ``clear[n]``: no obstacle within an
+    edge's reach of node n, so its edges need no collision test.
     """
     n_nodes = nx * ny
     dist = np.full(n_nodes, np.inf)
-    nxt = np.full(n_nodes, -1, dtype=np.int64)
-    cap = n_nodes * offsets.shape[0] + 1
-    cap = min(cap, 64 * n_nodes + 16)
-    hk = np.empty(cap)
-    hv = np.empty(cap, dtype=np.int64)
+    nxt = np.full(n_nodes, -1, dtype=np.int32)
+    pos = np.full(n_nodes, -1, dtype=np.int32)  # heap slot; -1 never queued, -2 settled
+    hk = np.empty(n_nodes)
+    hv = np.empty(n_nodes, dtype=np.int32)
     size = 0
     for n in range(n_nodes):
         if goal_cost[n] < np.inf:
             dist[n] = goal_cost[n]
-            size = _heap_push(hk, hv, size, goal_cost[n], n)
-    done = np.zeros(n_nodes, dtype=np.bool_)
+            hk[size] = goal_cost[n]
+            hv[size] = n
+            _sift_up(hk, hv, pos, size)
+            size += 1
     while size > 0:
-        d, u, size = _heap_pop(hk, hv, size)
-        if done[u]:
-            continue
-        done[u] = True
+        d = hk[0]
+        u = hv[0]
+        pos[u] = -2
+        size -= 1
+        if size > 0:
+            hk[0] = hk[size]
+            hv[0] = hv[size]
+            _sift_down(hk, hv, pos, 0, size)
         ui = u % nx
         uj = u // nx
         ux = x0 + ui * h
@@ -110,26 +140,29 @@ def _cost_to_goal(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, off
             if wi < 0 or wj < 0 or wi >= nx or wj >= ny:
                 continue
             w = wj * nx + wi
-            if done[w] or not free[w]:
+            if pos[w] == -2 or not free[w]:
                 continue
             wx = x0 + wi * h
             wy = y0 + wj * h
-            length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
-            n_samples = max(1, math.ceil(length / coll_spacing))
-            if k.segment_blocked(obst, ogeom, params, wx, wy, ux, uy, n_samples):
+            if not clear[w] and _edge_blocked(arrays, wx, wy, ux, uy, coll_spacing):
                 continue
-            c = d + k.segment_effort(vort, grid, ggeom, params, wx, wy, ux, uy)
+            c = d + _edge_effort(arrays, t, wx, wy, ux, uy)
             if c < dist[w]:
                 dist[w] = c
                 nxt[w] = u
-                if size >= cap:
-                    continue  # heap full: extremely unlikely; the node keeps its better value
-                size = _heap_push(hk, hv, size, c, w)
+                if pos[w] == -1:
+                    hk[size] = c
+                    hv[size] = w
+                    _sift_up(hk, hv, pos, size)
+                    size += 1
+                else:
+                    hk[pos[w]] = c
+                    _sift_up(hk, hv, pos, pos[w])
     return dist, nxt
 
 
-@njit(cache=True)
-def _entry_chain(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, dist, nxt, free, sx, sy, coll_spacing):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True)
+def _entry_chain(arrays, t, x0, y0, h, nx, ny, dist, nxt, free, sx, sy, coll_spacing):  # type: ignore[no-untyped-def]
     """The lattice nodes of the route from (sx, sy) (the entry node, then its successors to the
     goal) and the route's effort.
 
@@ -149,10 +182,9 @@ def _entry_chain(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, dist
                     continue
                 x = x0 + i * h
                 y = y0 + j * h
-                n_samples = max(1, math.ceil(math.hypot(x - sx, y - sy) / coll_spacing))
-                if k.segment_blocked(obst, ogeom, params, sx, sy, x, y, n_samples):
+                if _edge_blocked(arrays, sx, sy, x, y, coll_spacing):
                     continue
-                cost = dist[n] + k.segment_effort(vort, grid, ggeom, params, sx, sy, x, y)
+                cost = dist[n] + _edge_effort(arrays, t, sx, sy, x, y)
                 if cost < best_cost:
                     best, best_cost = n, cost
         if best >= 0:
@@ -172,10 +204,60 @@ def _entry_chain(vort, grid, ggeom, obst, ogeom, params, x0, y0, h, nx, ny, dist
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Lattice resolution: ``cell_fraction`` of a step per cell (<= 1/4), ``reach`` 3 = 32 headings."""
+    """Lattice resolution: ``cell_fraction`` of a step per cell (<= 1/4), ``reach`` 3 = 32 headings.
+
+    The cell is ``cell_fraction`` of a step while that needs at most ``fine_nodes`` nodes (the
+    paper's scenarios: 48k); on larger boxes it grows toward SPEC's quarter step to stay within
+    ``fine_nodes``, then stays at a quarter step up to ``max_nodes``. Only a box that needs
+    more breaks SPEC's rule, and ``Planner.lattice`` says so.
+    """
 
     cell_fraction: float = 1.0 / 6.0
     reach: int = 3
+    fine_nodes: int = 250_000
+    max_nodes: int = MAX_NODES
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """The search lattice as chosen for a world: what an answer reports about the planner."""
+
+    cell: float
+    """Ground m between nodes where they lie farthest apart (the frame's least scale factor; the node spacing on a metric field)."""
+    cell_per_step: float
+    nx: int
+    ny: int
+    headings: int
+    coarsened: bool
+    """True when the cell is over a quarter step (SPEC 2) because the box needs more than ``max_nodes``."""
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "cell_m": round(self.cell, 3), "cell_per_step": round(self.cell_per_step, 4), "nodes": self.nx * self.ny,
+            "headings": self.headings, "coarsened": self.coarsened,
+        }  # fmt: skip
+
+
+def _lattice_cell(width: float, height: float, step: float, config: PlannerConfig) -> float:
+    """The lattice cell (m) for a box: see ``PlannerConfig``."""
+
+    def nodes(h: float) -> float:
+        return (width / h + 1) * (height / h + 1)
+
+    def finest_within(budget: float, lo: float, hi: float) -> float:
+        for _ in range(40):  # bisect for the finest cell in [lo, hi] that fits the budget
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if nodes(mid) <= budget else (mid, hi)
+        return hi
+
+    fine, quarter = step * min(config.cell_fraction, 0.25), step / 4
+    if nodes(fine) <= config.fine_nodes:
+        return fine
+    if nodes(quarter) <= config.fine_nodes:
+        return finest_within(config.fine_nodes, fine, quarter)
+    if nodes(quarter) <= config.max_nodes:
+        return quarter
+    return finest_within(config.max_nodes, quarter, max(width, height))
 
 
 class Planner:
@@ -185,20 +267,36 @@ class Planner:
         self.world = world
         self.config = config or PlannerConfig()
         b = world.bounds
-        h = world.vessel.step_length * min(self.config.cell_fraction, 0.25)
-        if (b.width / h + 1) * (b.height / h + 1) > MAX_NODES:
-            # Very large regions: coarsen to stay within memory (documented in the README).
-            h = math.sqrt(b.width * b.height / MAX_NODES)
+        step = world.vessel.step_length
+        k_min = world.scale_range[0]  # where a frame metre is the most ground: the lattice's coarsest place
+        h = _lattice_cell(b.width, b.height, step * k_min, self.config)
         self.cell = h
+        """Frame m between nodes."""
         self.nx = math.floor(b.width / h) + 1
         self.ny = math.floor(b.height / h) + 1
         self.offsets = lattice_offsets(self.config.reach)
+        ground = h / k_min
+        self.lattice = Lattice(ground, ground / step, self.nx, self.ny, len(self.offsets), ground > step / 4 * (1 + 1e-9))
 
     @property
     def nodes(self) -> FloatArray:
         b = self.world.bounds
         gx, gy = np.meshgrid(b.x_min + np.arange(self.nx) * self.cell, b.y_min + np.arange(self.ny) * self.cell)
         return np.column_stack([gx.ravel(), gy.ravel()])
+
+    def _clear(self, nodes: FloatArray) -> np.ndarray:
+        """Nodes with no blocked raster cell within an edge's reach: their edges skip the collision test."""
+        obst = self.world.obstacles
+        if not obst.blocked.any():
+            return np.ones(len(nodes), dtype=np.bool_)
+        reach = self.cell * math.hypot(self.config.reach, self.config.reach)
+        # Distance (m) from each raster cell's centre to the nearest blocked cell's centre.
+        gap = ndimage.distance_transform_edt(~obst.blocked) * obst.cell
+        ny, nx = obst.blocked.shape
+        i = np.clip(((nodes[:, 0] - obst.x0) / obst.cell).astype(np.int64), 0, nx - 1)
+        j = np.clip(((nodes[:, 1] - obst.y0) / obst.cell).astype(np.int64), 0, ny - 1)
+        # A sample within ``reach`` of the node lies in a cell whose centre is within reach + one cell diagonal.
+        return np.asarray(gap[j, i] > reach + 2 * obst.cell, dtype=np.bool_)
 
     @cached_property
     def _search(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -211,13 +309,11 @@ class Planner:
         for n in np.flatnonzero(free & (np.hypot(*(nodes - goal).T) <= 2 * self.cell)):
             if not w.segment_blocked(nodes[n], goal):
                 goal_cost[n] = w.polyline_effort(np.vstack([nodes[n], goal]))
+        clear = self._clear(nodes)
+        del nodes
         dist, nxt = _cost_to_goal(
-            a.vort,
-            a.grid,
-            a.ggeom,
-            a.obst,
-            a.ogeom,
-            a.params,
+            a,
+            w.start_time,
             w.bounds.x_min,
             w.bounds.y_min,
             self.cell,
@@ -225,6 +321,7 @@ class Planner:
             self.ny,
             self.offsets,
             free,
+            clear,
             goal_cost,
             w.collision_spacing,
         )
@@ -236,23 +333,25 @@ class Planner:
         return self
 
     def route(self, start: FloatArray) -> PathResult:
-        """The minimum-effort route from ``start`` (2,) m; ``reached`` False when none exists."""
+        """The minimum-effort route from ``start`` (2,) m; ``reached`` False when none exists. Every route carries
+        the lattice it was planned on (``extra["lattice"]``: the answer's ``lattice``)."""
         start = np.asarray(start, dtype=np.float64)
         w = self.world
-        if math.hypot(start[0] - w.goal[0], start[1] - w.goal[1]) <= w.radius:
-            return PathResult((float(start[0]), float(start[1])), True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0)
+        goal = np.asarray(w.goal, dtype=np.float64)
+        if w.ground_lengths(np.vstack([start, goal]))[0] <= w.radius:
+            return PathResult((float(start[0]), float(start[1])), True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0, self._extra())
         dist, nxt, free = self._search
         a = w.arrays
         b = w.bounds
         chain, effort = _entry_chain(
-            a.vort, a.grid, a.ggeom, a.obst, a.ogeom, a.params, b.x_min, b.y_min, self.cell, self.nx, self.ny, dist, nxt, free,
+            a, w.start_time, b.x_min, b.y_min, self.cell, self.nx, self.ny, dist, nxt, free,
             float(start[0]), float(start[1]), w.collision_spacing,
         )  # fmt: skip
         if len(chain) == 0:
-            return PathResult((float(start[0]), float(start[1])), False, 0, 0.0, 0.0, 0.0, start[None].copy(), None)
+            return PathResult((float(start[0]), float(start[1])), False, 0, 0.0, 0.0, 0.0, start[None].copy(), None, self._extra())
         nodes = np.column_stack([b.x_min + (chain % self.nx) * self.cell, b.y_min + (chain // self.nx) * self.cell])
-        points = np.vstack([start, nodes, np.asarray(w.goal, dtype=np.float64)])
-        seg = np.hypot(*np.diff(points, axis=0).T)
+        points = np.vstack([start, nodes, goal])
+        seg = w.ground_lengths(points)
         points = points[np.concatenate([[True], seg > 0])]
         distance = float(seg.sum())
         return PathResult(
@@ -264,7 +363,11 @@ class Planner:
             distance=distance,
             points=points,
             effort_ratio=1.0,
+            extra=self._extra(),
         )
+
+    def _extra(self) -> dict[str, object]:
+        return {"lattice": self.lattice.to_dict()}
 
     def routes(self, starts: FloatArray) -> list[PathResult]:
         return [self.route(s) for s in np.atleast_2d(starts)]

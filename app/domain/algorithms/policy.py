@@ -5,10 +5,13 @@ A policy file is a NumPy ``.npz`` archive:
 - ``meta``: a JSON string with ``kind`` (``tabular`` | ``network``), ``algorithm``, ``reward``,
   ``bounds`` {x_min, x_max, y_min, y_max}, and for networks ``dueling``;
 - tabular: ``q`` (ny, nx, 16) float64, Q-values per grid cell (row = y) and heading k
-  (``theta = 2 pi k / 16``);
+  (``theta = 2 pi k / 16``); a time-aware table is (nt, ny, nx, 16), and ``meta.time_bins``
+  {origin, width} (s) maps a time to its bin (clamped to the first/last);
 - network: ``w0, b0, w1, b1, ...`` the MLP layers (``w`` of shape (out, in), ReLU between),
   input = position normalised to [-1, 1] over the bounds; the dueling head stores the value
-  stream as ``wv, bv`` and the advantage stream as ``wa, ba`` after the shared layers.
+  stream as ``wv, bv`` and the advantage stream as ``wa, ba`` after the shared layers. A
+  network trained on a time-varying field has a third input, the time normalised to [-1, 1]
+  over ``meta.time_input`` {origin, span} (s; clamped outside), and ``w0`` of shape (hidden, 3).
 
 Greedy actions need only NumPy, so the API can serve routes without torch.
 """
@@ -49,21 +52,35 @@ def normalise(bounds: Bounds, positions: FloatArray) -> FloatArray:
     return (2.0 * (p - lo) / size - 1.0).astype(np.float32)
 
 
-@njit(cache=True)
-def _greedy_tabular(vort, grid, ggeom, obst, ogeom, params, dirs, q, nxc, nyc, starts, points, steps, effort, moved, reached):  # type: ignore[no-untyped-def]
-    """Greedy rollouts over a flat Q-table (nyc * nxc, 16); ties go to the lowest heading, like argmax."""
+def network_input(bounds: Bounds, positions: FloatArray, times: FloatArray | None, clock: tuple[float, float] | None) -> FloatArray:
+    """The networks' input (n, 2 | 3): ``normalise``d positions, and with a ``clock`` (origin, span) s
+    the time mapped to [-1, 1] over it (clamped: a network knows nothing outside the times it trained on)."""
+    xy = normalise(bounds, positions)
+    if clock is None:
+        return xy
+    origin, span = clock
+    t = np.broadcast_to(np.asarray(origin if times is None else times, dtype=np.float64), (xy.shape[0],))
+    tau = np.clip(2.0 * (t - origin) / span - 1.0, -1.0, 1.0)
+    return np.column_stack([xy, tau]).astype(np.float32)
+
+
+@njit(cache=True, nogil=True)
+def _greedy_tabular(w, q, nxc, nyc, clock, t0, starts, points, steps, effort, moved, reached):  # type: ignore[no-untyped-def]
+    """Greedy rollouts over a flat Q-table (nt * nyc * nxc, 16) from departure ``t0`` s; ties go to the lowest heading, like argmax."""
+    params = w.params
+    dt = params[k.P_STEP] / params[k.P_SPEED]
     for n in range(starts.shape[0]):
         x = starts[n, 0]
         y = starts[n, 1]
         points[n, 0, 0] = x
         points[n, 0, 1] = y
         for t in range(int(params[k.P_MAX_STEPS])):
-            s = k.grid_cell(params, nxc, nyc, x, y)
+            s = k.state_index(params, clock, nxc, nyc, x, y, t0 + t * dt)
             a = 0
             for b in range(1, q.shape[1]):
                 if q[s, b] > q[s, a]:
                     a = b
-            x, y, _r, e, blocked, rch, done = k.env_step(vort, grid, ggeom, obst, ogeom, params, dirs, x, y, a, t, k.REWARD_ENERGY)
+            x, y, _r, e, blocked, rch, done = k.env_step(w, x, y, a, t, t0, k.REWARD_ENERGY)
             points[n, t + 1, 0] = x
             points[n, t + 1, 1] = y
             effort[n] += e
@@ -76,20 +93,35 @@ def _greedy_tabular(vort, grid, ggeom, obst, ogeom, params, dirs, q, nxc, nyc, s
 
 @dataclass
 class TabularPolicy:
-    """Greedy over a Q-table (ny, nx, 16) on a grid over ``bounds``."""
+    """Greedy over a Q-table (ny, nx, 16), or (nt, ny, nx, 16) with time bins, on a grid over ``bounds``."""
 
     q: FloatArray
     bounds: Bounds
     meta: dict[str, Any] = field(default_factory=dict)
 
-    def act(self, positions: FloatArray) -> NDArray[np.int64]:
-        j, i = cell_index(self.bounds, self.q.shape[:2], positions)
-        return np.argmax(self.q[j, i], axis=1).astype(np.int64)
+    @property
+    def clock(self) -> FloatArray:
+        """The kernels' ``clock`` (see ``tabular.tabular_clock``): only its bin fields matter here."""
+        if self.q.ndim == 3:
+            return np.array([0.0, 0.0, 0.0, 1.0, 1.0, 0.0])
+        bins = self.meta["time_bins"]
+        return np.array([0.0, 0.0, float(bins["origin"]), float(bins["width"]), float(self.q.shape[0]), 0.0])
 
-    def greedy_trace(self, world: World, starts: FloatArray) -> Trace:
+    def time_bin(self, times: FloatArray) -> NDArray[np.int64]:
+        c = self.clock
+        return np.clip(((np.asarray(times) - c[2]) / c[3]).astype(np.int64), 0, int(c[4]) - 1)
+
+    def act(self, positions: FloatArray, times: FloatArray | None = None) -> NDArray[np.int64]:
+        j, i = cell_index(self.bounds, self.q.shape[-3:-1], positions)
+        if self.q.ndim == 3:
+            return np.argmax(self.q[j, i], axis=1).astype(np.int64)
+        b = self.time_bin(np.zeros(len(j)) if times is None else times)
+        return np.argmax(self.q[b, j, i], axis=1).astype(np.int64)
+
+    def greedy_trace(self, world: World, starts: FloatArray, departure: float | None = None) -> Trace:
         """``rollout`` in compiled code: about a microsecond per step instead of a NumPy round trip."""
         n = starts.shape[0]
-        ny, nx = self.q.shape[:2]
+        ny, nx = self.q.shape[-3:-1]
         trace = Trace(
             np.zeros((n, world.max_steps + 1, 2)),
             np.zeros(n, dtype=np.int64),
@@ -97,8 +129,9 @@ class TabularPolicy:
             np.zeros(n, dtype=np.int64),
             np.zeros(n, dtype=bool),
         )
-        flat_q = np.ascontiguousarray(self.q.reshape(ny * nx, -1))
-        _greedy_tabular(*world.arrays, flat_q, nx, ny, np.ascontiguousarray(starts), *trace)
+        flat_q = np.ascontiguousarray(self.q.reshape(-1, self.q.shape[-1]))
+        t0 = world.departure_or_default(departure)
+        _greedy_tabular(world.arrays, flat_q, nx, ny, self.clock, t0, np.ascontiguousarray(starts), *trace)
         return trace
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -115,8 +148,15 @@ class NetworkPolicy:
     head: dict[str, FloatArray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
 
-    def q_values(self, positions: FloatArray) -> FloatArray:
-        h = normalise(self.bounds, positions).astype(np.float64)
+    @property
+    def time_input(self) -> tuple[float, float] | None:
+        """(origin, span) s of the time input, or None for a position-only network (every static-field one)."""
+        time_input = self.meta.get("time_input")
+        return None if time_input is None else (float(time_input["origin"]), float(time_input["span"]))
+
+    def q_values(self, positions: FloatArray, times: FloatArray | None = None) -> FloatArray:
+        """Q-values (n, 16) at ``positions`` (n, 2) m and ``times`` (n,) s (default: the time input's origin)."""
+        h = network_input(self.bounds, positions, times, self.time_input).astype(np.float64)
         for n, (w, b) in enumerate(self.layers):
             h = h @ w.T + b
             if self.dueling or n < len(self.layers) - 1:
@@ -127,8 +167,8 @@ class NetworkPolicy:
         adv = h @ self.head["wa"].T + self.head["ba"]
         return value + adv - adv.mean(axis=1, keepdims=True)
 
-    def act(self, positions: FloatArray) -> NDArray[np.int64]:
-        return np.argmax(self.q_values(positions), axis=1).astype(np.int64)
+    def act(self, positions: FloatArray, times: FloatArray | None = None) -> NDArray[np.int64]:
+        return np.argmax(self.q_values(positions, times), axis=1).astype(np.int64)
 
     def arrays(self) -> dict[str, np.ndarray]:
         out: dict[str, np.ndarray] = {}

@@ -1,6 +1,8 @@
-"""SARSA and Q-learning (paper eqs. 5-6) on a grid discretisation of the position.
+"""SARSA and Q-learning (paper eqs. 5-6) on a grid discretisation of the position (and time).
 
-The whole episode loop is compiled; the two methods differ in one line, the TD target.
+The whole episode loop is compiled; the two methods differ in one line, the TD target. On a
+time-varying field the state gains a time-bin axis (``time_bins`` bins over the departure
+window plus one episode), and every episode departs at a random time in the window.
 """
 
 from __future__ import annotations
@@ -35,10 +37,14 @@ class TabularConfig:
     """Discount factor."""
     epsilon: float = 0.1
     """Exploration rate of the epsilon-greedy behaviour policy."""
+    time_bins: int = 1
+    """Bins of the time axis of the state (1: position only; more only matter on time-varying fields)."""
 
     def __post_init__(self) -> None:
         if not (2 <= self.grid_x <= 1000 and 2 <= self.grid_y <= 1000):
             raise InvalidInput("hyperparameters.grid_x", "grid sizes must be between 2 and 1000")
+        if not 1 <= self.time_bins <= 256:
+            raise InvalidInput("hyperparameters.time_bins", "must be between 1 and 256")
         for name, lo, hi in (("alpha", 0, 1), ("gamma", 0, 1), ("epsilon", 0, 1)):
             value = getattr(self, name)
             if not (lo < value <= hi) and not (name == "epsilon" and value == 0):
@@ -48,7 +54,7 @@ class TabularConfig:
         return asdict(self)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _choose(q, s, epsilon, rng):  # type: ignore[no-untyped-def]
     """Epsilon-greedy; ties go to the lowest heading index."""
     if k.rng_next(rng) < epsilon:
@@ -60,18 +66,23 @@ def _choose(q, s, epsilon, rng):  # type: ignore[no-untyped-def]
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, inline="always")
+def _row_max(q, s):  # type: ignore[no-untyped-def]
+    """max_a q[s, a] without a row view."""
+    best = q[s, 0]
+    for a in range(1, q.shape[1]):
+        if q[s, a] > best:
+            best = q[s, a]
+    return best
+
+
+@njit(cache=True, nogil=True, **k.NO_REFCOUNT)
 def _run_episodes(
-    vort,
-    grid,
-    ggeom,
-    obst,
-    ogeom,
-    params,
-    dirs,
+    w,
     q,
     nxc,
     nyc,
+    clock,
     alpha,
     gamma,
     epsilon,
@@ -84,24 +95,27 @@ def _run_episodes(
     first,
     count,
 ):  # type: ignore[no-untyped-def]
+    """``clock``: [departure window start, window length, time-bin origin, bin width, bins, dt]."""
+    params = w.params
     max_steps = int(params[k.P_MAX_STEPS])
     for e in range(first, first + count):
-        x, y = k.sample_start(obst, ogeom, params, rng)
-        s = k.grid_cell(params, nxc, nyc, x, y)
+        x, y = k.sample_start(w, rng)
+        t0 = clock[0] + (k.rng_next(rng) * clock[1] if clock[1] > 0.0 else 0.0)
+        s = k.state_index(params, clock, nxc, nyc, x, y, t0)
         a = _choose(q, s, epsilon, rng)
         total = 0.0
         n = 0
         hit = False
         for t in range(max_steps):
-            x2, y2, r, _effort, _blocked, rch, done = k.env_step(vort, grid, ggeom, obst, ogeom, params, dirs, x, y, a, t, reward_kind)
-            s2 = k.grid_cell(params, nxc, nyc, x2, y2)
+            x2, y2, r, _effort, _blocked, rch, done = k.env_step(w, x, y, a, t, t0, reward_kind)
+            s2 = k.state_index(params, clock, nxc, nyc, x2, y2, t0 + (t + 1) * clock[5])
             a2 = _choose(q, s2, epsilon, rng)
             if done:
                 td_target = r
             elif sarsa:
                 td_target = r + gamma * q[s2, a2]  # eq. (5): the action actually taken next
             else:
-                td_target = r + gamma * np.max(q[s2])  # eq. (6): the greedy action
+                td_target = r + gamma * _row_max(q, s2)  # eq. (6): the greedy action
             q[s, a] += alpha * (td_target - q[s, a])
             total += r
             n += 1
@@ -114,6 +128,14 @@ def _run_episodes(
         steps[e] = n
 
 
+def tabular_clock(world: World, time_bins: int, departure_window: tuple[float, float] | None) -> np.ndarray:
+    """The time axis of a tabular state: bins over the departure window plus one full episode."""
+    lo, hi = departure_window or (world.start_time, world.start_time)
+    dt = world.vessel.dt
+    span = (hi - lo) + world.max_steps * dt
+    return np.array([lo, hi - lo, lo, span / time_bins, float(time_bins), dt])
+
+
 def train_tabular(
     world: World,
     reward: Reward,
@@ -122,21 +144,24 @@ def train_tabular(
     sarsa: bool,
     config: TabularConfig | None = None,
     callback: ProgressCallback | None = None,
+    departure_window: tuple[float, float] | None = None,
 ) -> TrainResult:
-    """Train SARSA (``sarsa=True``) or Q-learning from random starts; seeded and reproducible."""
+    """Train SARSA (``sarsa=True``) or Q-learning from random starts (and departures in the window); seeded."""
     cfg = config or TabularConfig()
     a = world.arrays
-    q = np.zeros((cfg.grid_y * cfg.grid_x, 16))
+    clock = tabular_clock(world, cfg.time_bins, departure_window)
+    q = np.zeros((cfg.time_bins * cfg.grid_y * cfg.grid_x, 16))
     rng = k.seed_state(seed)
     log = EpisodeLog(episodes)
     start = time.perf_counter()
     while log.done < episodes:
         count = min(CHUNK_EPISODES, episodes - log.done)
         _run_episodes(
-            *a,
+            a,
             q,
             cfg.grid_x,
             cfg.grid_y,
+            clock,
             cfg.alpha,
             cfg.gamma,
             cfg.epsilon,
@@ -151,6 +176,10 @@ def train_tabular(
         )
         log.done += count
         log.report(callback)
-    meta = {"algorithm": "sarsa" if sarsa else "qlearning", "reward": reward.value, "hyperparameters": cfg.to_dict()}
-    policy = TabularPolicy(q.reshape(cfg.grid_y, cfg.grid_x, 16), world.bounds, meta)
+    meta: dict[str, object] = {"algorithm": "sarsa" if sarsa else "qlearning", "reward": reward.value, "hyperparameters": cfg.to_dict()}
+    if cfg.time_bins > 1:
+        meta["time_bins"] = {"origin": float(clock[2]), "width": float(clock[3])}
+        policy = TabularPolicy(q.reshape(cfg.time_bins, cfg.grid_y, cfg.grid_x, 16), world.bounds, meta)
+    else:
+        policy = TabularPolicy(q.reshape(cfg.grid_y, cfg.grid_x, 16), world.bounds, meta)
     return TrainResult(policy, log, time.perf_counter() - start)

@@ -3,18 +3,22 @@
 from __future__ import annotations
 
 from dataclasses import fields
-from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from app.domain.algorithms.dqn import DQNConfig, train_dqn
+from app.domain.algorithms.dqn_config import DQNConfig
 from app.domain.algorithms.progress import ProgressCallback, TrainResult
 from app.domain.algorithms.tabular import TabularConfig, train_tabular
-from app.domain.errors import InvalidInput
+from app.domain.algorithms.timed import check_window
+from app.domain.errors import Choice, InvalidInput
+from app.domain.navigation.defaults import tabular_episodes
 from app.domain.navigation.rewards import Reward
 from app.domain.navigation.world import World
 
+if TYPE_CHECKING:
+    from app.domain.algorithms.dqn import CheckpointStore
 
-class Algorithm(StrEnum):
+
+class Algorithm(Choice):
     SARSA = "sarsa"
     QLEARNING = "qlearning"
     DQN = "dqn"
@@ -23,14 +27,6 @@ class Algorithm(StrEnum):
     @property
     def is_tabular(self) -> bool:
         return self in (Algorithm.SARSA, Algorithm.QLEARNING)
-
-    @classmethod
-    def parse(cls, value: str) -> Algorithm:
-        try:
-            return cls(value)
-        except ValueError:
-            names = ", ".join(a.value for a in cls)
-            raise InvalidInput("algorithm", f"unknown algorithm {value!r}; choose one of {names}") from None
 
 
 Config = TabularConfig | DQNConfig
@@ -54,6 +50,13 @@ def make_config(algorithm: Algorithm, overrides: dict[str, Any] | None = None) -
     return cls(**cast)
 
 
+def default_episodes(algorithm: Algorithm, episodes: int, hyperparameters: dict[str, Any] | None = None) -> int:
+    """A job's episodes where the user gave none: ``episodes`` (the problem's default), times the
+    time bins for a tabular learner (``navigation.defaults.tabular_episodes``: the same visits per state)."""
+    config = make_config(algorithm, hyperparameters)
+    return tabular_episodes(episodes, config.time_bins) if isinstance(config, TabularConfig) else episodes
+
+
 def train(
     world: World,
     algorithm: Algorithm,
@@ -63,11 +66,21 @@ def train(
     hyperparameters: dict[str, Any] | None = None,
     callback: ProgressCallback | None = None,
     device: str = "cpu",
+    checkpoint: CheckpointStore | None = None,
+    departure_window: tuple[float, float] | None = None,
 ) -> TrainResult:
-    """Train ``algorithm`` for ``episodes`` episodes from random starts; reproducible by ``seed``."""
+    """Train ``algorithm`` for ``episodes`` episodes from random starts; reproducible by ``seed``.
+
+    torch loads only here, for the DQNs, so the tabular learners and every other command start
+    without it. ``checkpoint`` (DQNs): where the run saves and resumes its state. Episodes
+    depart at uniformly random times in ``departure_window`` (s; default the field's first time).
+    """
     if episodes < 1:
         raise InvalidInput("episodes", "must be at least 1")
     config = make_config(algorithm, hyperparameters)
     if isinstance(config, TabularConfig):
-        return train_tabular(world, reward, episodes, seed, algorithm is Algorithm.SARSA, config, callback)
-    return train_dqn(world, reward, episodes, seed, algorithm is Algorithm.DUELING_DQN, config, callback, device)
+        return train_tabular(world, reward, episodes, seed, algorithm is Algorithm.SARSA, config, callback, check_window(departure_window))
+    from app.domain.algorithms.dqn import train_dqn
+
+    dueling = algorithm is Algorithm.DUELING_DQN
+    return train_dqn(world, reward, episodes, seed, dueling, config, callback, device, checkpoint, check_window(departure_window))

@@ -55,20 +55,39 @@ class Bounds:
 
 
 class FlowField(Protocol):
-    """A static flow field over a workspace.
+    """A flow field over a workspace, possibly changing in time.
 
-    ``velocity`` samples many positions in one call: ``points`` (n, 2) m -> (n, 2) m/s.
-    ``land`` is a boolean raster aligned with ``grid_x``/``grid_y`` (True = no water) or None.
+    ``velocity`` samples many positions in one call: ``points`` (n, 2) m -> (n, 2) m/s at
+    time ``t`` s (the first time by default). ``times`` are the field's reference times (its
+    snapshots; the first is the default departure), ``end_time`` the last time with data
+    (inf for a static or analytic field), ``snapshot(t)`` the field frozen at ``t``.
     """
 
     @property
     def bounds(self) -> Bounds: ...
 
-    def velocity(self, points: FloatArray) -> FloatArray: ...
+    @property
+    def times(self) -> FloatArray | None: ...
+
+    @property
+    def end_time(self) -> float: ...
+
+    @property
+    def is_static(self) -> bool: ...
+
+    def snapshot(self, t: float) -> FlowField: ...
+
+    def velocity(self, points: FloatArray, t: float = ...) -> FloatArray: ...
+
+
+def start_time(field: FlowField) -> float:
+    """The field's first time: the default departure."""
+    times = field.times
+    return 0.0 if times is None else float(times[0])
 
 
 def max_flow_speed(field: FlowField, resolution: float | None = None) -> float:
-    """``V_fm``: the largest flow speed over the workspace, sampled on a fine grid.
+    """``V_fm``: the largest flow speed over the workspace, sampled on a fine grid at every snapshot time.
 
     The default resolution is 1/400 of the shorter side (0.25 m on the paper's 120 x 100 m),
     fine enough that a Lamb vortex core (delta of a few meters) is resolved.
@@ -79,5 +98,10 @@ def max_flow_speed(field: FlowField, resolution: float | None = None) -> float:
     ys = np.arange(b.y_min, b.y_max + step / 2, step)
     gx, gy = np.meshgrid(xs, ys)
     points = np.column_stack([gx.ravel(), gy.ravel()])
-    speeds = np.hypot(*field.velocity(points).T)
-    return float(np.nanmax(speeds)) if np.isfinite(speeds).any() else 0.0
+    times = field.times if field.times is not None else np.zeros(1)
+    best = 0.0
+    for t in times:
+        speeds = np.hypot(*field.velocity(points, float(t)).T)
+        if np.isfinite(speeds).any():
+            best = max(best, float(np.nanmax(speeds)))
+    return best

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,11 +30,15 @@ def _regular_axis(name: str, axis: FloatArray) -> float:
 
 @dataclass(frozen=True)
 class GriddedField:
-    """u/v (ny, nx) m/s on nodes ``x`` (nx,) m and ``y`` (ny,) m; NaN = land.
+    """u/v (T, ny, nx) m/s on nodes ``x`` (nx,) m and ``y`` (ny,) m at ``times`` (T,) s; NaN = land.
 
     Between nodes the velocity is bilinear, with land nodes counting as still water (a
-    no-flow coast); a position is land when its nearest node is NaN. ``geo`` is set for
-    geographic fields so outputs can carry lon/lat.
+    no-flow coast); a position is land when its nearest node is NaN in any snapshot. In time
+    it is linear between snapshots, and the first/last snapshot before/after the data. A
+    (ny, nx) u/v is one snapshot (T = 1: a static field); ``times`` defaults to [0].
+    ``geo`` is set for geographic fields so outputs can carry lon/lat (times are then UNIX s);
+    ``resolution`` is then the source data's (dx, dy) in ground m at the box's centre, which the
+    frame's grid (denser rows where the conformal frame stretches) does not show.
     """
 
     x: FloatArray
@@ -41,6 +46,8 @@ class GriddedField:
     u: FloatArray
     v: FloatArray
     geo: GeoFrame | None = None
+    times: FloatArray | None = None
+    resolution: tuple[float, float] | None = None
     bounds: Bounds = field(init=False)
 
     def __post_init__(self) -> None:
@@ -50,17 +57,25 @@ class GriddedField:
         v = np.asarray(self.v, dtype=np.float64)
         _regular_axis("x", x)
         _regular_axis("y", y)
-        if u.shape != (y.size, x.size) or v.shape != u.shape:
-            raise InvalidInput("u", f"u and v must have shape (ny, nx) = ({y.size}, {x.size})")
+        if u.ndim == 2:
+            u = u[None]
+        if v.ndim == 2:
+            v = v[None]
+        times = np.zeros(1) if self.times is None else np.asarray(self.times, dtype=np.float64).reshape(-1)
+        if u.shape != (times.size, y.size, x.size) or v.shape != u.shape:
+            raise InvalidInput("u", f"u and v must have shape (T, ny, nx) = ({times.size}, {y.size}, {x.size})")
+        if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
+            raise InvalidInput("times", "snapshot times must be finite and strictly increasing")
         if np.isinf(u).any() or np.isinf(v).any():
             raise InvalidInput("u", "velocities must be finite or NaN (land)")
-        land = np.isnan(u) | np.isnan(v)
+        land = (np.isnan(u) | np.isnan(v)).any(axis=0)
         if land.all():
             raise InvalidInput("field", "the region is all land")
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "y", y)
         object.__setattr__(self, "u", np.where(land, np.nan, u))
         object.__setattr__(self, "v", np.where(land, np.nan, v))
+        object.__setattr__(self, "times", times)
         object.__setattr__(self, "bounds", Bounds(float(x[0]), float(x[-1]), float(y[0]), float(y[-1])))
 
     @property
@@ -69,19 +84,57 @@ class GriddedField:
         return float(self.x[1] - self.x[0]), float(self.y[1] - self.y[0])
 
     @property
+    def data_spacing(self) -> tuple[float, float]:
+        """(dx, dy) m of the data: the source's ground spacing on a geographic field, the grid's otherwise."""
+        return self.resolution or self.spacing
+
+    @property
+    def time_axis(self) -> FloatArray:
+        """``times`` (T,) s, typed."""
+        assert self.times is not None
+        return self.times
+
+    @property
+    def is_static(self) -> bool:
+        return self.time_axis.size == 1
+
+    @property
+    def end_time(self) -> float:
+        """The last snapshot's time; a single snapshot is a static field, valid at every time."""
+        return math.inf if self.is_static else float(self.time_axis[-1])
+
+    @property
     def land_mask(self) -> NDArray[np.bool_]:
         """(ny, nx) True where a node has no data."""
-        return np.isnan(self.u)
+        return np.isnan(self.u[0])
 
     @property
     def water_uv(self) -> FloatArray:
-        """(2, ny, nx) u/v with land set to zero, what bilinear sampling uses."""
-        return np.nan_to_num(np.stack([self.u, self.v]), nan=0.0)
+        """(T, 2, ny, nx) u/v with land set to zero, what bilinear sampling uses."""
+        return np.nan_to_num(np.stack([self.u, self.v], axis=1), nan=0.0)
 
-    def velocity(self, points: FloatArray) -> FloatArray:
+    def snapshot_uv(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """(ny, nx) u and v at time ``t`` s: linear between snapshots, clamped outside them."""
+        times = self.time_axis
+        if times.size == 1 or t <= times[0]:
+            return self.u[0], self.v[0]
+        if t >= times[-1]:
+            return self.u[-1], self.v[-1]
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        w = (t - times[i]) / (times[i + 1] - times[i])
+        return self.u[i] + w * (self.u[i + 1] - self.u[i]), self.v[i] + w * (self.v[i + 1] - self.v[i])
+
+    def snapshot(self, t: float) -> GriddedField:
+        """The field frozen at ``t`` s (T = 1)."""
+        if self.is_static:
+            return self
+        u, v = self.snapshot_uv(t)
+        return GriddedField(self.x, self.y, u, v, geo=self.geo, times=np.array([float(t)]), resolution=self.resolution)
+
+    def velocity(self, points: FloatArray, t: float | None = None) -> FloatArray:
+        """Flow (n, 2) m/s at ``points`` (n, 2) m and time ``t`` s (default: the first snapshot)."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
         dx, dy = self.spacing
-        uv = self.water_uv
         fx = np.clip((p[:, 0] - self.x[0]) / dx, 0.0, self.x.size - 1.0)
         fy = np.clip((p[:, 1] - self.y[0]) / dy, 0.0, self.y.size - 1.0)
         i0 = np.minimum(fx.astype(np.int64), self.x.size - 2)
@@ -89,8 +142,8 @@ class GriddedField:
         tx = fx - i0
         ty = fy - j0
         out = np.empty_like(p)
-        for c in range(2):
-            g = uv[c]
+        u, v = self.snapshot_uv(float(self.time_axis[0]) if t is None else t)
+        for c, g in enumerate(np.nan_to_num(np.stack([u, v]), nan=0.0)):
             out[:, c] = (
                 g[j0, i0] * (1 - tx) * (1 - ty)
                 + g[j0, i0 + 1] * tx * (1 - ty)

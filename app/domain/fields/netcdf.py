@@ -4,9 +4,10 @@ Read: ``copernicusmarine`` ``subset()``/``open_dataset()`` output (float32, ``_F
 9.97e36 or NaN, several depth levels, time in hours since 1950), older MOTU files (int16 with
 ``scale_factor``, ``_FillValue`` -32767, NETCDF3_CLASSIC), ``lat``/``lon`` or
 ``latitude``/``longitude`` names, 0-360 longitudes, descending latitudes, a missing or scalar
-depth or time. The pipeline: pick the nearest time and the surface (or nearest) depth, cut to
-the box, then resample onto a regular grid of the local metric frame spanning exactly the
-box (SPEC 1), at about the native resolution. Land (NaN) stays NaN: velocities are bilinear
+depth or time. The pipeline: pick the nearest time (or every time step in a window
+``time``..``time_end``) and the surface (or nearest) depth, cut to
+the box, then resample onto a regular grid of the local metric frame (conformal Mercator about
+the box's centre, ``GeoFrame``) spanning exactly the box (SPEC 1), at about the native resolution. Land (NaN) stays NaN: velocities are bilinear
 over the water corners only, and a target node is land when its nearest native node is.
 """
 
@@ -25,10 +26,20 @@ import xarray as xr
 from app.domain.errors import InvalidInput
 from app.domain.fields.base import FloatArray
 from app.domain.fields.gridded import GriddedField
+from app.domain.fields.hdf5 import hdf5_access
+from app.domain.fields.projection import MAX_ABS_LATITUDE
 from app.domain.geo import BBox, parse_bbox, wrap_lon
 
 DEFAULT_MAX_CELLS = 250_000
+FIELD_CAP_HINT = "use a smaller box, or raise the cap: FLOWROUTE_MAX_FIELD_CELLS (service), field.max_cells (scenario), --max-cells (CLI)"
 """Largest grid (native nodes in the box) accepted: ~500 x 500 nodes, 40 x 40 degrees at 1/12 deg."""
+
+MAX_AXIS_NODES = 100_000
+"""Largest declared length of any axis of the velocity variables (1/100 degree round the globe is
+36,000), checked from the header before any coordinate or data is read."""
+
+ROW_SLACK = 1.05
+"""Rows of a geographic grid may lie up to 5 % farther apart on the ground than the data's (so a small box keeps its native rows)."""
 
 MAX_ABS_SPEED = 100.0
 """Components beyond this (m/s) are undeclared fill values (e.g. netCDF's 9.97e36), i.e. land."""
@@ -64,7 +75,7 @@ class FieldMetadata:
     variables: tuple[str, str]
     """Names of the eastward and northward components read."""
     time: datetime | None
-    """The time step used (UTC), None when the file has no time."""
+    """The (first) time step used (UTC), None when the file has no time."""
     depth: float | None
     """The depth level used (m, positive down), None when the file has none."""
     bbox: BBox
@@ -80,7 +91,9 @@ class FieldMetadata:
     land_fraction: float
     """Share of metric grid nodes that are land."""
     max_speed: float
-    """Largest current speed over water nodes (m/s)."""
+    """Largest current speed over water nodes (m/s), over every time step."""
+    times: tuple[datetime, ...] = ()
+    """Every time step kept (UTC), in order; empty when the file has no time."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -89,6 +102,7 @@ class FieldMetadata:
             "attributes": dict(self.attributes),
             "variables": list(self.variables),
             "time": None if self.time is None else self.time.strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "times": [_iso(t) for t in self.times],
             "depth": self.depth,
             "bbox": self.bbox.to_list(),
             "data_extent": self.data_extent.to_list(),
@@ -135,14 +149,37 @@ def _open(source: str | Path | bytes) -> tuple[xr.Dataset, str]:
             nc = netCDF4.Dataset("upload.nc", mode="r", memory=source)
         except OSError:
             raise InvalidInput("file", "is not a NetCDF file (netCDF-3 or netCDF-4/HDF5)") from None
-        return xr.open_dataset(xr.backends.NetCDF4DataStore(nc)), "upload"
+        try:
+            return xr.open_dataset(xr.backends.NetCDF4DataStore(nc)), "upload"
+        except UNREADABLE as exc:
+            nc.close()
+            raise InvalidInput("file", f"is not a readable NetCDF file ({_reason(exc)})") from None
     path = Path(source)
     if not path.is_file():
         raise InvalidInput("file", f"{path} does not exist")
     try:
         return xr.open_dataset(path, engine="netcdf4"), path.name
-    except (OSError, ValueError) as exc:
-        raise InvalidInput("file", f"{path.name} is not a readable NetCDF file ({exc})") from None
+    except UNREADABLE as exc:
+        raise InvalidInput("file", f"{path.name} is not a readable NetCDF file ({_reason(exc)})") from None
+
+
+UNREADABLE = (OSError, ValueError, RuntimeError, IndexError, KeyError, TypeError, OverflowError, MemoryError)
+"""What netCDF4, HDF5 and xarray raise on a damaged file (truncated data, bad time units, odd
+attributes): answered as an unreadable ``file``, never a 500."""
+
+
+def _reason(exc: BaseException) -> str:
+    """A short reason without server paths (the first line, 200 characters at most)."""
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return re.sub(r"(/[^\s'\"]+)+", "<path>", text)[:200]
+
+
+def _check_sizes(ds: xr.Dataset, names: tuple[str, ...]) -> None:
+    """Refuse huge declared axes from the header alone, before any coordinate or value is read."""
+    for name in names:
+        for dim, size in ds[name].sizes.items():
+            if size > MAX_AXIS_NODES:
+                raise InvalidInput("file", f"{name} declares {size} {dim} nodes; at most {MAX_AXIS_NODES} per axis are read")
 
 
 def _find_variable(ds: xr.Dataset, names: tuple[str, ...], standard: tuple[str, ...], what: str) -> str:
@@ -170,16 +207,34 @@ def _dataset_id(ds: xr.Dataset, label: str) -> str | None:
     return match.group(1) if match else None
 
 
+def unix_seconds(t: datetime) -> float:
+    """Naive-UTC (or aware) datetime -> UNIX seconds: the time axis of geographic fields."""
+    return (t.replace(tzinfo=UTC) if t.tzinfo is None else t).timestamp()
+
+
 def _select_time(
-    da: xr.DataArray, tname: str | None, time: datetime | None, tolerance: timedelta | None
-) -> tuple[xr.DataArray, datetime | None]:
-    """The nearest time step; refuse a time outside the file's steps by more than ``tolerance``."""
+    da: xr.DataArray, tname: str | None, time: datetime | None, tolerance: timedelta | None, time_end: datetime | None = None
+) -> tuple[xr.DataArray, list[datetime]]:
+    """The nearest time step, or with ``time_end`` every step in [time, time_end] (the time
+    axis kept first); refuse a time outside the file's steps by more than ``tolerance``."""
     if tname is None or tname not in da.coords:
-        return da, None
+        return da, []
     times = np.atleast_1d(da[tname].values)
     if not np.issubdtype(times.dtype, np.datetime64):
         raise InvalidInput("file", f"its time coordinate {tname!r} could not be decoded as dates")
     stamps = [datetime.fromisoformat(str(np.datetime_as_string(t, unit="s"))) for t in times]
+    if time_end is not None:
+        if time is None:
+            raise InvalidInput("time", "a window needs its start time")
+        if time_end < time:
+            raise InvalidInput("time_end", f"{_iso(time_end)} is before the window's start {_iso(time)}")
+        inside = [i for i, s in enumerate(stamps) if time <= s <= time_end]
+        if not inside:
+            raise InvalidInput("time", f"no time step in {_iso(time)} .. {_iso(time_end)}; the data's times are {_iso(min(stamps))} .. {_iso(max(stamps))}")
+        inside.sort(key=lambda i: stamps[i])
+        if tname in da.dims:
+            da = da.isel({tname: inside}).transpose(tname, ...)
+        return da, [stamps[i] for i in inside]
     if time is None:
         if len(stamps) > 1:
             raise InvalidInput("time", f"the file has {len(stamps)} time steps ({_iso(min(stamps))} .. {_iso(max(stamps))}); choose one")
@@ -193,7 +248,7 @@ def _select_time(
             raise InvalidInput("time", f"{_iso(time)} is outside the data's times {_iso(min(stamps))} .. {_iso(max(stamps))}")
     if tname in da.dims:
         da = da.isel({tname: index})
-    return da, stamps[index]
+    return da, [stamps[index]]
 
 
 def _select_depth(da: xr.DataArray, ds: xr.Dataset, depth: float | None) -> tuple[xr.DataArray, float | None]:
@@ -233,41 +288,66 @@ def _resample(native: FloatArray, target: FloatArray) -> tuple[np.ndarray, Float
     return i0, f - i0, np.rint(f).astype(np.int64)
 
 
-def regrid(lon: FloatArray, lat: FloatArray, u: FloatArray, v: FloatArray, bbox: BBox) -> GriddedField:
-    """u/v (ny, nx) on increasing lon/lat axes -> a regular metric grid spanning ``bbox``.
+def regrid(
+    lon: FloatArray, lat: FloatArray, u: FloatArray, v: FloatArray, bbox: BBox, times: FloatArray | None = None, max_cells: int = DEFAULT_MAX_CELLS
+) -> GriddedField:
+    """u/v (ny, nx), or (T, ny, nx) at ``times`` (UNIX s), on increasing lon/lat axes -> a regular metric grid spanning ``bbox``.
 
-    The frame is equirectangular about the box centre, so a regular lon/lat target grid is
-    regular in metres and ``uo``/``vo`` need no rotation. Node count per axis keeps the
-    native spacing (at least two nodes).
+    The frame is conformal Mercator about the box centre (``GeoFrame``): x is linear in
+    longitude, and the target rows are evenly spaced in the frame's y (so not quite in
+    latitude); ``uo``/``vo`` need no rotation (the frame is conformal and north-up). Columns keep
+    the native count; rows are as dense as the native rows are where the frame stretches them
+    least (the equatorward edge), so no two rows are farther apart on the ground than the data's
+    (``ROW_SLACK``): a 45 degree tall box gets ~1.6 times its native rows.
     """
+    if max(abs(bbox.lat_min), abs(bbox.lat_max)) > MAX_ABS_LATITUDE:
+        raise InvalidInput("bbox", f"{bbox.to_list()} reaches past {MAX_ABS_LATITUDE:g} degrees of latitude, where the metric frame breaks down")
     frame = bbox.frame
-    nx = max(2, round((bbox.lon_max - bbox.lon_min) / float(np.median(np.diff(lon)))) + 1)
-    ny = max(2, round((bbox.lat_max - bbox.lat_min) / float(np.median(np.diff(lat)))) + 1)
+    dlon, dlat = float(np.median(np.diff(lon))), float(np.median(np.diff(lat)))
+    nx = max(2, round((bbox.lon_max - bbox.lon_min) / dlon) + 1)
+
+    def northing(lats: list[float]) -> FloatArray:
+        return frame.to_xy(np.column_stack([np.full(len(lats), frame.lon0), lats]))[:, 1]
+
+    # Where the frame stretches rows least (the latitude nearest the equator) a native row gap is the fewest
+    # frame metres; rows at that gap (ROW_SLACK allowed) are nowhere farther apart on the ground than the data's.
+    equatorward = min(max(0.0, bbox.lat_min), bbox.lat_max)
+    gap = float(np.diff(northing([equatorward - dlat / 2, equatorward + dlat / 2]))[0])
+    height = float(np.diff(northing([bbox.lat_min, bbox.lat_max]))[0])
+    native_ny = max(2, round((bbox.lat_max - bbox.lat_min) / dlat) + 1)
+    if nx * native_ny > max_cells:  # an uneven axis (a few wide gaps, many tiny ones) makes the median spacing tiny
+        raise InvalidInput("file", f"its axes are uneven: the box would need {native_ny} x {nx} nodes at their median spacing, over the limit of {max_cells}")
+    ny = max(native_ny, math.ceil(height / (gap * ROW_SLACK)) + 1)
+    east = float(frame.to_xy(np.array([[frame.lon0 + dlon, frame.lat0]]))[0, 0])
+    resolution = (east, float(np.diff(northing([frame.lat0 - dlat / 2, frame.lat0 + dlat / 2]))[0]))
     lon_t = np.linspace(bbox.lon_min, bbox.lon_max, nx)
-    lat_t = np.linspace(bbox.lat_min, bbox.lat_max, ny)
+    corners = frame.to_xy(np.array([[bbox.lon_min, bbox.lat_min], [bbox.lon_max, bbox.lat_max]]))
+    x = np.linspace(corners[0, 0], corners[1, 0], nx)
+    y = np.linspace(corners[0, 1], corners[1, 1], ny)
+    lat_t = np.clip(frame.to_lonlat(np.column_stack([np.zeros(ny), y]))[:, 1], bbox.lat_min, bbox.lat_max)
     i0, tx, inear = _resample(lon, lon_t)
     j0, ty, jnear = _resample(lat, lat_t)
-    water = ~(np.isnan(u) | np.isnan(v))
+    u = u if u.ndim == 3 else u[None]
+    v = v if v.ndim == 3 else v[None]
+    water = ~np.asarray((np.isnan(u) | np.isnan(v)).any(axis=0), dtype=bool)  # land in any snapshot is land
     uw, vw = np.where(water, u, 0.0), np.where(water, v, 0.0)
     weight_sum = np.zeros((ny, nx))
-    u_out = np.zeros((ny, nx))
-    v_out = np.zeros((ny, nx))
+    u_out = np.zeros((u.shape[0], ny, nx))
+    v_out = np.zeros((u.shape[0], ny, nx))
     for dj, wy in ((0, 1 - ty), (1, ty)):
         for di, wx in ((0, 1 - tx), (1, tx)):
             jj, ii = np.ix_(j0 + dj, i0 + di)
             w = np.outer(wy, wx) * water[jj, ii]
             weight_sum += w
-            u_out += w * uw[jj, ii]
-            v_out += w * vw[jj, ii]
+            u_out += w * uw[:, jj, ii]
+            v_out += w * vw[:, jj, ii]
     land = ~water[np.ix_(jnear, inear)] | (weight_sum <= 0)
     with np.errstate(invalid="ignore", divide="ignore"):
         u_out = np.where(land, np.nan, u_out / weight_sum)
         v_out = np.where(land, np.nan, v_out / weight_sum)
-    x = frame.to_xy(np.column_stack([lon_t, np.full(nx, frame.lat0)]))[:, 0]
-    y = frame.to_xy(np.column_stack([np.full(ny, frame.lon0), lat_t]))[:, 1]
     if land.all():
         raise InvalidInput("bbox", f"the region {bbox.to_list()} is all land (no water nodes)")
-    return GriddedField(x, y, u_out, v_out, geo=frame)
+    return GriddedField(x, y, u_out, v_out, geo=frame, times=times, resolution=resolution)
 
 
 def from_dataset(
@@ -278,10 +358,12 @@ def from_dataset(
     max_cells: int = DEFAULT_MAX_CELLS,
     label: str = "dataset",
     time_tolerance: timedelta | None = None,
+    time_end: datetime | str | None = None,
 ) -> ImportedField:
     """The pipeline on an opened dataset (see the module docstring); ``label`` names the source."""
     box = bbox if isinstance(bbox, BBox) else parse_bbox(bbox)
     when = None if time is None else parse_time(time)
+    until = None if time_end is None else parse_time(time_end, "time_end")
     uname = _find_variable(ds, U_NAMES, U_STANDARD, "eastward")
     vname = _find_variable(ds, V_NAMES, V_STANDARD, "northward")
     lon_name = _find_coord(ds, ("longitude", "lon", "nav_lon"), "longitude", ("degrees_east", "degree_east"))
@@ -291,13 +373,14 @@ def from_dataset(
     if ds[lon_name].ndim != 1 or ds[lat_name].ndim != 1:
         raise InvalidInput("file", "curvilinear grids (2-D longitude/latitude) are not supported; use a regular lon/lat grid")
     tname = _find_coord(ds, ("time", "t"), "time", ())
+    _check_sizes(ds, (uname, vname, lon_name, lat_name))
     data = xr.Dataset({"u": ds[uname], "v": ds[vname]})
     # 0-360 longitudes -> [-180, 180); both axes increasing, duplicates (0 and 360) dropped.
     data = data.assign_coords({lon_name: [wrap_lon(float(x)) for x in ds[lon_name].values]})
     data = data.drop_duplicates(lon_name).sortby([lon_name, lat_name])
-    u_da, t_used = _select_time(data["u"], tname, when, time_tolerance)
+    u_da, t_used = _select_time(data["u"], tname, when, time_tolerance, until)
     u_da, d_used = _select_depth(u_da, ds, depth)
-    v_da, _ = _select_time(data["v"], tname, when, time_tolerance)
+    v_da, _ = _select_time(data["v"], tname, when, time_tolerance, until)
     v_da, _ = _select_depth(v_da, ds, depth)
     lon = np.asarray(data[lon_name].values, dtype=np.float64)
     lat = np.asarray(data[lat_name].values, dtype=np.float64)
@@ -307,32 +390,36 @@ def from_dataset(
     }
     lon, lat = lon[cut[lon_name]], lat[cut[lat_name]]
     if lon.size * lat.size > max_cells:
-        raise InvalidInput("bbox", f"the region has {lat.size} x {lon.size} grid nodes, over the limit of {max_cells}; use a smaller box")
+        raise InvalidInput("bbox", f"the region has {lat.size} x {lon.size} grid nodes, over the limit of {max_cells}; {FIELD_CAP_HINT}")
+    window = until is not None and tname is not None and tname in u_da.dims
     slices = []
     for da in (u_da, v_da):
-        extra = [d for d in da.dims if d not in (lon_name, lat_name)]
+        extra = [d for d in da.dims if d not in (lon_name, lat_name) and not (window and d == tname)]
         if any(da.sizes[d] != 1 for d in extra):
             raise InvalidInput("file", f"{da.name} has unexpected dimensions {extra}; expected (time, depth, latitude, longitude)")
-        values = da.isel(cut).isel({d: 0 for d in extra}).transpose(lat_name, lon_name).values
-        values = np.asarray(values, dtype=np.float64)
+        da = da.isel(cut).isel({d: 0 for d in extra})
+        order = (tname, lat_name, lon_name) if window else (lat_name, lon_name)
+        values = np.asarray(da.transpose(*order).values, dtype=np.float64)
         slices.append(np.where(np.abs(values) > MAX_ABS_SPEED, np.nan, values))
     u, v = slices
-    flow = regrid(lon, lat, u, v, box)
+    times = np.array([unix_seconds(t) for t in t_used]) if t_used else None
+    flow = regrid(lon, lat, u, v, box, times, max_cells)
     speeds = np.hypot(flow.u, flow.v)
     meta = FieldMetadata(
         source=label,
         dataset_id=_dataset_id(ds, label),
         attributes={k: str(ds.attrs[k]) for k in KEPT_ATTRIBUTES if k in ds.attrs},
         variables=(uname, vname),
-        time=t_used,
+        time=t_used[0] if t_used else None,
         depth=d_used,
         bbox=box,
         data_extent=BBox(float(lon[0]), float(lat[0]), float(lon[-1]), float(lat[-1])),
         native_shape=(lat.size, lon.size),
-        shape=flow.u.shape,
+        shape=flow.land_mask.shape,
         spacing_m=flow.spacing,
         land_fraction=float(flow.land_mask.mean()),
         max_speed=float(np.nanmax(speeds)),
+        times=tuple(t_used),
     )
     return ImportedField(flow, meta)
 
@@ -344,22 +431,32 @@ def open_current_file(
     depth: float | None = None,
     max_cells: int = DEFAULT_MAX_CELLS,
     time_tolerance: timedelta | None = None,
+    time_end: datetime | str | None = None,
 ) -> ImportedField:
     """Import a NetCDF file (a path, or the bytes of an upload) cut to ``bbox`` at ``time``/``depth``.
 
     ``time`` may be omitted when the file has one step; it must lie within one time step
-    (or ``time_tolerance``) of the file's steps. ``depth`` defaults to the surface.
-    Raises ``InvalidInput`` naming ``file``, ``bbox``, ``time`` or ``depth``.
+    (or ``time_tolerance``) of the file's steps. With ``time_end`` every step in
+    [time, time_end] is kept (a time-varying field). ``depth`` defaults to the surface.
+    Raises ``InvalidInput`` naming ``file``, ``bbox``, ``time``, ``time_end`` or ``depth``.
     """
-    ds, label = _open(source)
-    with ds:
-        return from_dataset(ds, bbox, time, depth, max_cells, label, time_tolerance)
+    with hdf5_access():
+        ds, label = _open(source)
+        with ds:
+            try:
+                return from_dataset(ds, bbox, time, depth, max_cells, label, time_tolerance, time_end)
+            except InvalidInput:
+                raise
+            except UNREADABLE as exc:
+                raise InvalidInput("file", f"{label} could not be read ({_reason(exc)})") from None
 
 
 def scenario_field(spec: dict[str, Any], base_dir: Path) -> GriddedField:
     """Scenario loader for ``"field": {"netcdf": FILE, "bbox": [...], "time": ..., "depth": ...}``.
 
-    ``FILE`` is relative to the scenario file; errors name ``scenario.field.<key>``.
+    ``time`` is an ISO string (one snapshot) or a two-element list [START, END] (every time
+    step in that window). ``FILE`` is relative to the scenario file; errors name
+    ``scenario.field.<key>``.
     """
     names = {"file": "netcdf"}
     raw_path = spec.get("netcdf")
@@ -377,7 +474,12 @@ def scenario_field(spec: dict[str, Any], base_dir: Path) -> GriddedField:
         max_cells = spec.get("max_cells", DEFAULT_MAX_CELLS)
         if isinstance(max_cells, bool) or not isinstance(max_cells, int) or max_cells < 4:
             raise InvalidInput("max_cells", "must be an integer of at least 4")
-        imported = open_current_file((Path(base_dir) / raw_path).resolve(), spec["bbox"], spec.get("time"), depth, max_cells)
+        time, time_end = spec.get("time"), None
+        if isinstance(time, list):
+            if len(time) != 2:
+                raise InvalidInput("time", "a window is a two-element list [START, END]")
+            time, time_end = time
+        imported = open_current_file((Path(base_dir) / raw_path).resolve(), spec["bbox"], time, depth, max_cells, None, time_end)
     except InvalidInput as exc:
         raise InvalidInput(f"scenario.field.{names.get(exc.field, exc.field)}", exc.reason) from None
     return imported.field

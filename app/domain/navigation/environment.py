@@ -30,22 +30,36 @@ class StepResult:
     done: NDArray[np.bool_]
 
 
-def step_one(world: World, position: tuple[float, float], action: int, t: int, reward: Reward) -> tuple[float, ...]:
-    """One vessel, one step: (x', y', reward, effort, blocked, reached, done). For clarity and tests."""
-    a = world.arrays
-    return tuple(k.env_step(*a, float(position[0]), float(position[1]), int(action), int(t), reward.kernel_code))
+def step_one(
+    world: World, position: tuple[float, float], action: int, t: int, reward: Reward, departure: float | None = None
+) -> tuple[float, ...]:
+    """One vessel, one step (step index ``t`` of a voyage from ``departure`` s): (x', y', reward, effort, blocked, reached, done)."""
+    t0 = world.departure_or_default(departure)
+    return tuple(k.env_step(world.arrays, float(position[0]), float(position[1]), int(action), int(t), t0, reward.kernel_code))
 
 
 class VectorEnv:
-    """``num_envs`` vessels in one world, each with its own episode clock."""
+    """``num_envs`` vessels in one world, each with its own episode clock and departure time ``t0`` s.
 
-    def __init__(self, world: World, num_envs: int, reward: Reward = Reward.ENERGY, seed: int = 0) -> None:
+    Random resets draw the departure uniformly in ``departure_window`` (default: the field's first time).
+    """
+
+    def __init__(
+        self,
+        world: World,
+        num_envs: int,
+        reward: Reward = Reward.ENERGY,
+        seed: int = 0,
+        departure_window: tuple[float, float] | None = None,
+    ) -> None:
         self.world = world
         self.num_envs = num_envs
         self.reward = reward
         self._rng = k.seed_state(seed)
         self.positions = np.zeros((num_envs, 2))
         self.t = np.zeros(num_envs, dtype=np.int64)
+        self.window = departure_window or (world.start_time, world.start_time)
+        self.t0 = np.full(num_envs, float(self.window[0]))
         self._out = (
             np.zeros((num_envs, 2)),
             np.zeros(num_envs),
@@ -55,27 +69,36 @@ class VectorEnv:
             np.zeros(num_envs, dtype=np.bool_),
         )
 
-    def reset(self, positions: FloatArray | None = None) -> FloatArray:
-        """Start every vessel at ``positions`` (n, 2), or at random free starts."""
+    def reset(self, positions: FloatArray | None = None, departure: float | None = None) -> FloatArray:
+        """Start every vessel at ``positions`` (n, 2) departing at ``departure`` s, or at random free starts and times."""
         if positions is None:
             self.reset_done(np.ones(self.num_envs, dtype=bool))
         else:
             self.positions[:] = positions
             self.t[:] = 0
+            self.t0[:] = self.world.departure_or_default(departure)
         return self.positions.copy()
 
     def reset_done(self, mask: NDArray[np.bool_]) -> FloatArray:
         """New random starts for the vessels in ``mask``; returns all current positions."""
         a = self.world.arrays
+        lo, hi = self.window
         for n in np.flatnonzero(mask):
-            self.positions[n] = k.sample_start(a.obst, a.ogeom, a.params, self._rng)
+            self.positions[n] = k.sample_start(a, self._rng)
             self.t[n] = 0
+            self.t0[n] = lo if hi <= lo else lo + k.rng_next(self._rng) * (hi - lo)
         return self.positions.copy()
+
+    @property
+    def now(self) -> FloatArray:
+        """Each vessel's current time (s)."""
+        return self.t0 + self.t * self.world.vessel.dt
 
     def step(self, actions: NDArray[np.int64]) -> StepResult:
         a = self.world.arrays
         xy, rew, eff, blk, rch, done = self._out
-        k.vec_step(*a, self.positions, np.asarray(actions, dtype=np.int64), self.t, self.reward.kernel_code, xy, rew, eff, blk, rch, done)
+        actions = np.asarray(actions, dtype=np.int64)
+        k.vec_step(a, self.positions, actions, self.t, self.t0, self.reward.kernel_code, xy, rew, eff, blk, rch, done)
         self.positions[:] = xy
         self.t += 1
         return StepResult(xy.copy(), rew.copy(), eff.copy(), blk.copy(), rch.copy(), done.copy())

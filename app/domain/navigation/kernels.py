@@ -1,19 +1,39 @@
 """Compiled (numba) kernels for the hot loops: flow sampling, effort, collisions, one step.
 
-Every kernel takes the world as plain arrays (see ``World.arrays``) so that the environment,
-the tabular learners and the planner share one implementation of SPEC section 1:
+Every kernel takes the world as ONE named structure ``w`` (``World.arrays``, a
+``WorldArrays`` NamedTuple) so that the environment, the learners and the planners share one
+implementation of SPEC section 1:
 
-- ``vort`` (m, 4): [x, y, 1/delta^2, gamma/(2 pi)] per Lamb vortex (m may be 0);
-- ``grid`` (2, ny, nx): u/v of a gridded field, land as 0 (shape (2, 1, 1) when absent);
-- ``ggeom`` (4,): [x0, y0, dx, dy] of that grid;
-- ``obst`` (ny, nx) bool and ``ogeom`` (3,) [x0, y0, cell]: the obstacle raster;
-- ``params`` (P_COUNT,): the scalars indexed by the ``P_*`` constants below;
-- ``dirs`` (16, 2): unit heading vectors.
+- ``w.vort`` (m, 6): [x, y, 1/delta^2, gamma/(2 pi), drift_u, drift_v] per Lamb vortex (m may
+  be 0); at time t a vortex is centred at (x + drift_u t, y + drift_v t);
+- ``w.grid`` (T, 2, ny, nx): u/v snapshots of a gridded field, land as 0 (shape (1, 2, 1, 1)
+  when absent) at the increasing ``w.gtimes`` (T,) s; linear in time between snapshots and
+  clamped to the first/last outside them;
+- ``w.ggeom`` (4,): [x0, y0, dx, dy] of that grid;
+- ``w.obst`` (ny, nx) bool and ``w.ogeom`` (3,) [x0, y0, cell]: the obstacle raster;
+- ``w.params`` (P_COUNT,): the scalars indexed by the ``P_*`` constants below;
+- ``w.dirs`` (16, 2): unit heading vectors;
+- ``w.params[P_KY0:]``: [y0, dy, k...] after the scalars: the frame's scale factor ``k(y)``
+  (frame metres per ground metre) every ``dy`` m of northing from ``y0``; ``[0, 1, 1.0]`` on
+  metric fields. Steps, goal distances and durations are ground metres (``scale_at``,
+  ``ground_length``). It rides in ``params`` because a larger ``w`` slowed every kernel call
+  by ~13 % (measured: two more arrays in ``WorldArrays``, nothing else changed).
+
+Times are absolute field seconds (``P_T0`` is the field's first time, the default departure);
+a step taken at step index ``t`` of an episode that departed at ``t0`` starts at
+``t0 + t * dt``.
+
+Speed: the kernels that allocate nothing are compiled without numba's reference counting
+(``NO_REFCOUNT``). Each array a compiled function takes out of ``w`` (or receives) is otherwise
+an atomic incref/decref pair that numba's pruning removes only in straight-line code; in the
+step's loops they were over half of its time. A vortex's ``expm1`` is computed inline
+(``expm1_neg``), so its terms overlap instead of waiting on a libm call.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -22,8 +42,14 @@ P_XMIN, P_XMAX, P_YMIN, P_YMAX = 0, 1, 2, 3
 P_GX, P_GY, P_GOAL_RADIUS = 4, 5, 6
 P_SPEED, P_STEP, P_KAPPA, P_BETA = 7, 8, 9, 10
 P_VFM, P_MAX_STEPS, P_LAMBDA, P_COLLISION_SAMPLES = 11, 12, 13, 14
-P_COUNT = 15
+P_T0 = 15
+P_COUNT = 16
+P_KY0, P_KDY, P_KTABLE = 16, 17, 18  # the k(y) table's origin, spacing and first entry, after the scalars
 
+# numba's (private) option for compiling without reference counting; kernels that allocate nothing use it.
+NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
+
+EXPM1_SATURATED = 40.0  # expm1(-a) == -1.0 exactly for a >= this (a vortex's far field)
 EFFORT_SAMPLES = 8  # midpoint rule along every segment (SPEC 1: at least 8)
 
 REWARD_ENERGY = 0
@@ -37,42 +63,135 @@ LAN_LAMBDA_C = 1.0
 LAN_SIGMA = 0.1
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def flow_at(vort, grid, ggeom, x, y):  # type: ignore[no-untyped-def]
-    """Flow velocity (u, v) m/s at one point."""
-    u = 0.0
-    v = 0.0
-    for i in range(vort.shape[0]):
-        dx = x - vort[i, 0]
-        dy = y - vort[i, 1]
-        r2 = dx * dx + dy * dy
-        if r2 > 0.0:
-            f = -vort[i, 3] * math.expm1(-r2 * vort[i, 2]) / r2
-            u -= f * dy
-            v += f * dx
-    ny = grid.shape[1]
-    nx = grid.shape[2]
-    if nx > 1 and ny > 1:
-        fx = (x - ggeom[0]) / ggeom[2]
-        fy = (y - ggeom[1]) / ggeom[3]
-        fx = min(max(fx, 0.0), nx - 1.0)
-        fy = min(max(fy, 0.0), ny - 1.0)
-        i0 = min(int(fx), nx - 2)
-        j0 = min(int(fy), ny - 2)
-        tx = fx - i0
-        ty = fy - j0
-        w00 = (1.0 - tx) * (1.0 - ty)
-        w10 = tx * (1.0 - ty)
-        w01 = (1.0 - tx) * ty
-        w11 = tx * ty
-        u += grid[0, j0, i0] * w00 + grid[0, j0, i0 + 1] * w10 + grid[0, j0 + 1, i0] * w01 + grid[0, j0 + 1, i0 + 1] * w11
-        v += grid[1, j0, i0] * w00 + grid[1, j0, i0 + 1] * w10 + grid[1, j0 + 1, i0] * w01 + grid[1, j0 + 1, i0 + 1] * w11
+# expm1(-a) of a Lamb vortex, compiled inline: the libm call was half of an env step. Cody-Waite
+# reduction a = k ln2 - r, |r| <= ln2/2, then expm1(-a) = 2^-k expm1(r) + (2^-k - 1) (fdlibm's
+# identity) with expm1(r) from its Taylor series to r^13; within 1 ulp of libm over [0, 40].
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+_POW2_NEG = 2.0 ** -np.arange(64.0)
+_C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = (1.0 / math.factorial(n) for n in range(2, 14))
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def expm1_neg(a):  # type: ignore[no-untyped-def]
+    """``expm1(-a)`` for ``0 <= a < EXPM1_SATURATED``; only FMA contraction, as reassociation would undo the reduction.
+
+    The polynomial is evaluated by Estrin's scheme: a short dependency chain, so the vortices' terms overlap.
+    """
+    kk = int(a * _INV_LN2 + 0.5)
+    kf = float(kk)
+    r = (kf * _LN2_HI - a) + kf * _LN2_LO
+    r2 = r * r
+    r4 = r2 * r2
+    s0 = (_C2 + _C3 * r) + (_C4 + _C5 * r) * r2
+    s1 = (_C6 + _C7 * r) + (_C8 + _C9 * r) * r2
+    s2 = (_C10 + _C11 * r) + (_C12 + _C13 * r) * r2
+    p = s0 + r4 * (s1 + r4 * s2)
+    scale = _POW2_NEG[kk]
+    return scale * (r + r2 * p) + (scale - 1.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def time_bracket(times, t):  # type: ignore[no-untyped-def]
+    """(i, w): the flow at ``t`` is ``(1 - w) * snapshot[i] + w * snapshot[i + 1]`` (w = 0: snapshot i only)."""
+    n = times.shape[0]
+    if n == 1 or t <= times[0]:
+        return 0, 0.0
+    if t >= times[n - 1]:
+        return n - 1, 0.0
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if times[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    return lo, (t - times[lo]) / (times[lo + 1] - times[lo])
+
+
+@njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _bilinear(grid, ggeom, s, x, y):  # type: ignore[no-untyped-def]
+    """u/v of snapshot ``s`` at (x, y), clamped to the grid's edge."""
+    ny = grid.shape[2]
+    nx = grid.shape[3]
+    fx = (x - ggeom[0]) / ggeom[2]
+    fy = (y - ggeom[1]) / ggeom[3]
+    fx = min(max(fx, 0.0), nx - 1.0)
+    fy = min(max(fy, 0.0), ny - 1.0)
+    i0 = min(int(fx), nx - 2)
+    j0 = min(int(fy), ny - 2)
+    tx = fx - i0
+    ty = fy - j0
+    w00 = (1.0 - tx) * (1.0 - ty)
+    w10 = tx * (1.0 - ty)
+    w01 = (1.0 - tx) * ty
+    w11 = tx * ty
+    g = grid[s]
+    u = g[0, j0, i0] * w00 + g[0, j0, i0 + 1] * w10 + g[0, j0 + 1, i0] * w01 + g[0, j0 + 1, i0 + 1] * w11
+    v = g[1, j0, i0] * w00 + g[1, j0, i0 + 1] * w10 + g[1, j0 + 1, i0] * w01 + g[1, j0 + 1, i0 + 1] * w11
     return u, v
 
 
-@njit(cache=True, inline="always")
-def point_blocked(obst, ogeom, params, x, y):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True, fastmath=True, inline="always")
+def flow_at(w, x, y, t):  # type: ignore[no-untyped-def]
+    """Flow velocity (u, v) m/s at one point and time ``t`` s."""
+    u = 0.0
+    v = 0.0
+    vort = w.vort
+    for i in range(vort.shape[0]):
+        dx = x - (vort[i, 0] + vort[i, 4] * t)
+        dy = y - (vort[i, 1] + vort[i, 5] * t)
+        r2 = dx * dx + dy * dy
+        if r2 > 0.0:
+            a = r2 * vort[i, 2]
+            e = expm1_neg(a) if a < EXPM1_SATURATED else -1.0
+            f = -vort[i, 3] * e / r2
+            u -= f * dy
+            v += f * dx
+    grid = w.grid
+    if grid.shape[2] > 1 and grid.shape[3] > 1:
+        s, wt = time_bracket(w.gtimes, t)
+        gu, gv = _bilinear(grid, w.ggeom, s, x, y)
+        if wt > 0.0:
+            hu, hv = _bilinear(grid, w.ggeom, s + 1, x, y)
+            gu = gu + wt * (hu - gu)
+            gv = gv + wt * (hv - gv)
+        u += gu
+        v += gv
+    return u, v
+
+
+@njit(cache=True, nogil=True, inline="always")
+def scale_at(params, y):  # type: ignore[no-untyped-def]
+    """``k(y)``: linear in the table, clamped to its ends; a one-entry table is that constant."""
+    n = params.shape[0] - P_KTABLE
+    if n == 1:
+        return params[P_KTABLE]
+    f = min(max((y - params[P_KY0]) / params[P_KDY], 0.0), n - 1.0)
+    i = min(int(f), n - 2)
+    return params[P_KTABLE + i] + (f - i) * (params[P_KTABLE + i + 1] - params[P_KTABLE + i])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def ground_length(w, y0, y1, length):  # type: ignore[no-untyped-def]
+    """Ground metres of a frame segment ``length`` m long from northing ``y0`` to ``y1``: the midpoint rule over ``1 / k``."""
+    params = w.params
+    if params.shape[0] == P_KTABLE + 1:
+        return length / params[P_KTABLE]
+    acc = 0.0
+    for i in range(EFFORT_SAMPLES):
+        acc += 1.0 / scale_at(params, y0 + (i + 0.5) / EFFORT_SAMPLES * (y1 - y0))
+    return length * acc / EFFORT_SAMPLES
+
+
+@njit(cache=True, nogil=True, inline="always")
+def point_blocked(w, x, y):  # type: ignore[no-untyped-def]
     """Outside the workspace or in a blocked raster cell."""
+    params = w.params
+    obst = w.obst
+    ogeom = w.ogeom
     if x < params[P_XMIN] or x > params[P_XMAX] or y < params[P_YMIN] or y > params[P_YMAX]:
         return True
     i = int((x - ogeom[0]) / ogeom[2])
@@ -82,23 +201,25 @@ def point_blocked(obst, ogeom, params, x, y):  # type: ignore[no-untyped-def]
     return obst[j, i]
 
 
-@njit(cache=True)
-def segment_blocked(obst, ogeom, params, x0, y0, x1, y1, n_samples):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True, **NO_REFCOUNT)
+def segment_blocked(w, x0, y0, x1, y1, n_samples):  # type: ignore[no-untyped-def]
     """Whether any of ``n_samples`` evenly spaced points after (x0, y0) up to (x1, y1) is blocked."""
     for k in range(1, n_samples + 1):
         t = k / n_samples
-        if point_blocked(obst, ogeom, params, x0 + t * (x1 - x0), y0 + t * (y1 - y0)):
+        if point_blocked(w, x0 + t * (x1 - x0), y0 + t * (y1 - y0)):
             return True
     return False
 
 
-@njit(cache=True, fastmath=True)
-def segment_effort(vort, grid, ggeom, params, x0, y0, x1, y1):  # type: ignore[no-untyped-def]
-    """``kappa * integral ||v_still||^beta dt`` along a straight segment at ground speed.
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def segment_effort(w, x0, y0, x1, y1, t0):  # type: ignore[no-untyped-def]
+    """``kappa * integral ||v_still||^beta dt`` along a straight segment at ground speed, leaving at ``t0`` s.
 
-    Midpoint rule with ``EFFORT_SAMPLES`` samples; ``v_net`` has the vessel's speed along the
-    segment and the segment takes ``length / speed`` seconds.
+    Midpoint rule with ``EFFORT_SAMPLES`` samples, each at its own time; ``v_net`` has the
+    vessel's speed along the segment (the frame's direction is the true heading: it is
+    conformal) and the segment takes its ground length over the speed.
     """
+    params = w.params
     dx = x1 - x0
     dy = y1 - y0
     length = math.sqrt(dx * dx + dy * dy)
@@ -109,46 +230,54 @@ def segment_effort(vort, grid, ggeom, params, x0, y0, x1, y1):  # type: ignore[n
     hx = dx / length * speed
     hy = dy / length * speed
     acc = 0.0
+    duration = ground_length(w, y0, y1, length) / speed
     for k in range(EFFORT_SAMPLES):
         t = (k + 0.5) / EFFORT_SAMPLES
-        u, v = flow_at(vort, grid, ggeom, x0 + t * dx, y0 + t * dy)
+        u, v = flow_at(w, x0 + t * dx, y0 + t * dy, t0 + t * duration)
         sx = hx - u
         sy = hy - v
         n2 = sx * sx + sy * sy
         acc += n2 if beta == 2.0 else n2 ** (0.5 * beta)
-    return params[P_KAPPA] * acc * (length / speed) / EFFORT_SAMPLES
+    return params[P_KAPPA] * acc * duration / EFFORT_SAMPLES
 
 
-@njit(cache=True, fastmath=True)
-def hold_effort(vort, grid, ggeom, params, x, y):  # type: ignore[no-untyped-def]
-    """Effort of a blocked step: holding position against the flow for one ``dt``."""
-    u, v = flow_at(vort, grid, ggeom, x, y)
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def hold_effort(w, x, y, t0):  # type: ignore[no-untyped-def]
+    """Effort of a blocked step from ``t0``: holding position against the flow for one ``dt`` (flow at mid-step)."""
+    params = w.params
+    u, v = flow_at(w, x, y, t0 + 0.5 * params[P_STEP] / params[P_SPEED])
     n2 = u * u + v * v
     beta = params[P_BETA]
     power = n2 if beta == 2.0 else n2 ** (0.5 * beta)
     return params[P_KAPPA] * power * params[P_STEP] / params[P_SPEED]
 
 
-@njit(cache=True, fastmath=True)
-def env_step(vort, grid, ggeom, obst, ogeom, params, dirs, x, y, action, t, reward_kind):  # type: ignore[no-untyped-def]
-    """One vessel step from (x, y) with heading ``action`` at step index ``t`` (0-based).
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def env_step(w, x, y, action, t, t0, reward_kind):  # type: ignore[no-untyped-def]
+    """One vessel step from (x, y) with heading ``action`` at step index ``t`` (0-based) of an
+    episode that departed at ``t0`` s (the step starts at ``t0 + t * dt``).
 
     Returns (x', y', reward, effort, blocked, reached, done).
     """
+    params = w.params
+    dirs = w.dirs
     step = params[P_STEP]
     dt = step / params[P_SPEED]
-    nx_ = x + step * dirs[action, 0]
-    ny_ = y + step * dirs[action, 1]
-    blocked = segment_blocked(obst, ogeom, params, x, y, nx_, ny_, int(params[P_COLLISION_SAMPLES]))
+    now = t0 + t * dt
+    # ``step`` ground metres are ``step * k`` frame metres, k at the step's midpoint.
+    k_mid = scale_at(params, y + 0.5 * step * scale_at(params, y) * dirs[action, 1])
+    nx_ = x + step * k_mid * dirs[action, 0]
+    ny_ = y + step * k_mid * dirs[action, 1]
+    blocked = segment_blocked(w, x, y, nx_, ny_, int(params[P_COLLISION_SAMPLES]))
     if blocked:
         nx_ = x
         ny_ = y
-        effort = hold_effort(vort, grid, ggeom, params, x, y)
+        effort = hold_effort(w, x, y, now)
     else:
-        effort = segment_effort(vort, grid, ggeom, params, x, y, nx_, ny_)
+        effort = segment_effort(w, x, y, nx_, ny_, now)
     gdx = nx_ - params[P_GX]
     gdy = ny_ - params[P_GY]
-    dist = math.sqrt(gdx * gdx + gdy * gdy)
+    dist = math.sqrt(gdx * gdx + gdy * gdy) / scale_at(params, 0.5 * (ny_ + params[P_GY]))
     reached = dist <= params[P_GOAL_RADIUS]
     done = reached or (t + 1 >= params[P_MAX_STEPS])
     if reward_kind == REWARD_ENERGY:
@@ -170,18 +299,13 @@ def env_step(vort, grid, ggeom, obst, ogeom, params, dirs, x, y, action, t, rewa
     return nx_, ny_, reward, effort, blocked, reached, done
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, **NO_REFCOUNT)
 def vec_step(
-    vort,
-    grid,
-    ggeom,
-    obst,
-    ogeom,
-    params,
-    dirs,
+    w,
     xy,
     actions,
     t,
+    t0,
     reward_kind,
     out_xy,
     out_reward,
@@ -192,7 +316,7 @@ def vec_step(
 ):  # type: ignore[no-untyped-def]
     """``env_step`` for every vessel (leading axis), writing into the ``out_*`` arrays."""
     for n in range(xy.shape[0]):
-        r = env_step(vort, grid, ggeom, obst, ogeom, params, dirs, xy[n, 0], xy[n, 1], actions[n], t[n], reward_kind)
+        r = env_step(w, xy[n, 0], xy[n, 1], actions[n], t[n], t0[n], reward_kind)
         out_xy[n, 0] = r[0]
         out_xy[n, 1] = r[1]
         out_reward[n] = r[2]
@@ -202,16 +326,44 @@ def vec_step(
         out_done[n] = r[6]
 
 
-@njit(cache=True)
-def polyline_effort(vort, grid, ggeom, params, points):  # type: ignore[no-untyped-def]
-    """Sum of ``segment_effort`` over consecutive points (k, 2)."""
+@njit(cache=True, nogil=True, **NO_REFCOUNT)
+def polyline_effort(w, points, t0):  # type: ignore[no-untyped-def]
+    """Sum of ``segment_effort`` over consecutive points (k, 2), leaving the first at ``t0`` s at the vessel's speed."""
     total = 0.0
+    now = t0
+    speed = w.params[P_SPEED]
     for k in range(points.shape[0] - 1):
-        total += segment_effort(vort, grid, ggeom, params, points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1])
+        x0 = points[k, 0]
+        y0 = points[k, 1]
+        x1 = points[k + 1, 0]
+        y1 = points[k + 1, 1]
+        total += segment_effort(w, x0, y0, x1, y1, now)
+        now += ground_length(w, y0, y1, math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)) / speed
     return total
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True)
+def step_efforts(w, points, t0):  # type: ignore[no-untyped-def]
+    """Effort of each step of a trace (k, 2) leaving its first point at ``t0`` s: ``segment_effort``
+    for a move, ``hold_effort`` for a blocked step (the vessel stayed put for one ``dt``), exactly
+    as ``env_step`` charged them; the clock advances by each leg's ground length over the speed."""
+    params = w.params
+    speed = params[P_SPEED]
+    dt = params[P_STEP] / speed
+    out = np.empty(max(points.shape[0] - 1, 0))
+    now = t0
+    for k in range(points.shape[0] - 1):
+        x0, y0, x1, y1 = points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1]
+        if x0 == x1 and y0 == y1:
+            out[k] = hold_effort(w, x0, y0, now)
+            now += dt
+        else:
+            out[k] = segment_effort(w, x0, y0, x1, y1, now)
+            now += ground_length(w, y0, y1, math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)) / speed
+    return out
+
+
+@njit(cache=True, nogil=True, inline="always")
 def grid_cell(params, nxc, nyc, x, y):  # type: ignore[no-untyped-def]
     """Flat index ``j * nxc + i`` of the (nyc, nxc) state grid over the workspace (tabular methods)."""
     i = int((x - params[P_XMIN]) / (params[P_XMAX] - params[P_XMIN]) * nxc)
@@ -221,10 +373,22 @@ def grid_cell(params, nxc, nyc, x, y):  # type: ignore[no-untyped-def]
     return j * nxc + i
 
 
+@njit(cache=True, nogil=True, inline="always")
+def state_index(params, clock, nxc, nyc, x, y, now):  # type: ignore[no-untyped-def]
+    """Flat tabular state ``bin * nyc * nxc + cell``; ``clock`` [.., .., origin, width, bins, ..] (1 bin: no time axis)."""
+    cell = grid_cell(params, nxc, nyc, x, y)
+    bins = int(clock[4])
+    if bins == 1:
+        return cell
+    b = int((now - clock[2]) / clock[3])
+    b = min(max(b, 0), bins - 1)
+    return b * nxc * nyc + cell
+
+
 # --- a small deterministic RNG (xorshift64*) so compiled loops are reproducible by seed ---
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def rng_next(state):  # type: ignore[no-untyped-def]
     """Uniform float in [0, 1); ``state`` is a uint64 array of length 1."""
     x = state[0]
@@ -235,14 +399,15 @@ def rng_next(state):  # type: ignore[no-untyped-def]
     return float((x * np.uint64(2685821657736338717)) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
-def sample_start(obst, ogeom, params, state):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True, **NO_REFCOUNT)
+def sample_start(w, state):  # type: ignore[no-untyped-def]
     """A uniformly random free position at least one step (and the goal radius) from the goal."""
+    params = w.params
     min_dist = max(params[P_STEP], params[P_GOAL_RADIUS])
     for _ in range(100_000):
         x = params[P_XMIN] + rng_next(state) * (params[P_XMAX] - params[P_XMIN])
         y = params[P_YMIN] + rng_next(state) * (params[P_YMAX] - params[P_YMIN])
-        if point_blocked(obst, ogeom, params, x, y):
+        if point_blocked(w, x, y):
             continue
         if math.hypot(x - params[P_GX], y - params[P_GY]) <= min_dist:
             continue

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
@@ -15,13 +16,13 @@ from app.domain.navigation.world import World
 
 
 class Policy(Protocol):
-    """Maps positions (n, 2) m to heading indices (n,).
+    """Maps positions (n, 2) m at times (n,) s to heading indices (n,).
 
-    A policy may also offer ``greedy_trace(world, starts) -> Trace``: the same rollout done in
-    compiled code (tabular policies do), which ``rollout`` then uses.
+    A policy may also offer ``greedy_trace(world, starts, departure) -> Trace``: the same rollout
+    done in compiled code (tabular policies do), which ``rollout`` then uses.
     """
 
-    def act(self, positions: FloatArray) -> NDArray[np.int64]: ...
+    def act(self, positions: FloatArray, times: FloatArray | None = None) -> NDArray[np.int64]: ...
 
 
 class Trace(NamedTuple):
@@ -34,9 +35,20 @@ class Trace(NamedTuple):
     reached: NDArray[np.bool_]
 
 
+def format_time(seconds: float, geographic: bool) -> str | float:
+    """ISO 8601 UTC on geographic fields (times are UNIX s), seconds on metric ones."""
+    if geographic:
+        return datetime.fromtimestamp(seconds, tz=UTC).isoformat().replace("+00:00", "Z")
+    return round(float(seconds), 6)
+
+
 @dataclass
 class PathResult:
-    """A route from ``start``: effort (SPEC 1), time s, distance m, steps, reached, points (k, 2) m."""
+    """A route from ``start``: effort (SPEC 1), time s, distance m, steps, reached, points (k, 2) m.
+
+    ``departure`` s (field time), ``beyond_data_s`` the voyage's seconds past the field's last
+    time; ``geographic`` renders departure/arrival as ISO times.
+    """
 
     start: tuple[float, float]
     reached: bool
@@ -47,9 +59,19 @@ class PathResult:
     points: FloatArray
     effort_ratio: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    departure: float = 0.0
+    beyond_data_s: float = 0.0
+    geographic: bool = False
+
+    @property
+    def arrival(self) -> float:
+        return self.departure + self.time
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
+            "departure": format_time(self.departure, self.geographic),
+            "arrival": format_time(self.arrival, self.geographic),
+            "beyond_data_s": round(float(self.beyond_data_s), 6),
             "start": [float(self.start[0]), float(self.start[1])],
             "reached": bool(self.reached),
             "steps": int(self.steps),
@@ -63,11 +85,11 @@ class PathResult:
         return out
 
 
-def stepwise_trace(world: World, policy: Policy, starts: FloatArray) -> Trace:
+def stepwise_trace(world: World, policy: Policy, starts: FloatArray, departure: float | None = None) -> Trace:
     """Roll out any policy by batched environment steps (one ``act`` call per step)."""
     n = starts.shape[0]
     env = VectorEnv(world, n, Reward.ENERGY)
-    env.reset(starts)
+    env.reset(starts, departure)
     trace = [starts.copy()]
     effort = np.zeros(n)
     moved = np.zeros(n, dtype=np.int64)
@@ -75,7 +97,7 @@ def stepwise_trace(world: World, policy: Policy, starts: FloatArray) -> Trace:
     reached = np.zeros(n, dtype=bool)
     active = np.ones(n, dtype=bool)
     for _ in range(world.max_steps):
-        actions = policy.act(env.positions)
+        actions = policy.act(env.positions, env.now)
         before = env.positions.copy()
         res = env.step(actions)
         # Vessels already finished stay where they were and accrue nothing.
@@ -91,13 +113,20 @@ def stepwise_trace(world: World, policy: Policy, starts: FloatArray) -> Trace:
     return Trace(np.stack(trace, axis=1), steps, effort, moved, reached)
 
 
-def rollout(world: World, policy: Policy, starts: FloatArray) -> list[PathResult]:
-    """Follow ``policy`` greedily from each start (n, 2) until the goal or ``max_steps``."""
+def is_geographic(world: World) -> bool:
+    return getattr(world.flow, "geo", None) is not None
+
+
+def rollout(world: World, policy: Policy, starts: FloatArray, departure: float | None = None) -> list[PathResult]:
+    """Follow ``policy`` greedily from each start (n, 2), departing at ``departure`` s, until the goal or ``max_steps``."""
     starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
+    t0 = world.departure_or_default(departure)
     compiled = getattr(policy, "greedy_trace", None)
-    points, steps, effort, moved, reached = compiled(world, starts) if compiled is not None else stepwise_trace(world, policy, starts)
+    trace = compiled(world, starts, t0) if compiled is not None else stepwise_trace(world, policy, starts, t0)
+    points, steps, effort, moved, reached = trace
     n = starts.shape[0]
     dt = world.vessel.dt
+    geographic = is_geographic(world)
     return [
         PathResult(
             start=(float(starts[i, 0]), float(starts[i, 1])),
@@ -107,6 +136,9 @@ def rollout(world: World, policy: Policy, starts: FloatArray) -> list[PathResult
             time=float(steps[i] * dt),
             distance=float(moved[i] * world.vessel.step_length),
             points=points[i, : steps[i] + 1],
+            departure=t0,
+            beyond_data_s=world.beyond_data(t0, float(steps[i] * dt)),
+            geographic=geographic,
         )
         for i in range(n)
     ]

@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from app.domain.errors import InvalidInput
-from app.domain.fields.base import Bounds, FloatArray, FlowField, max_flow_speed
+from app.domain.fields.base import Bounds, FloatArray, FlowField, max_flow_speed, start_time
 from app.domain.fields.gridded import GriddedField
 from app.domain.fields.lamb import LambField
 from app.domain.navigation import kernels as k
@@ -22,10 +22,11 @@ DEFAULT_LAMBDA = 5.0
 
 
 class WorldArrays(NamedTuple):
-    """The world as the compiled kernels see it (see ``kernels`` for each array)."""
+    """The world as the compiled kernels see it, one argument (see ``kernels`` for each array)."""
 
     vort: FloatArray
     grid: FloatArray
+    gtimes: FloatArray
     ggeom: FloatArray
     obst: np.ndarray
     ogeom: FloatArray
@@ -73,6 +74,29 @@ class World:
         return self.flow.bounds
 
     @property
+    def start_time(self) -> float:
+        """The field's first time (s): the default departure."""
+        return start_time(self.flow)
+
+    def departure_or_default(self, departure: float | None) -> float:
+        """``departure`` s, or the field's first time; rejects non-finite values."""
+        if departure is None:
+            return self.start_time
+        if not math.isfinite(departure):
+            raise InvalidInput("departure", "must be a finite time")
+        return float(departure)
+
+    def beyond_data(self, departure: float, duration: float) -> float:
+        """Seconds of a voyage from ``departure`` lasting ``duration`` s that run past the field's last time."""
+        return max(0.0, departure + duration - max(self.flow.end_time, departure))
+
+    def snapshot(self, t: float) -> World:
+        """This world with its field frozen at ``t`` s (what a planner on one forecast snapshot sees)."""
+        if self.flow.is_static:
+            return self
+        return World(self.flow.snapshot(t), self.goal, self.vessel, self.polygons, self.goal_radius, self.max_steps, self.goal_lambda)
+
+    @property
     def radius(self) -> float:
         assert self.goal_radius is not None
         return self.goal_radius
@@ -82,15 +106,42 @@ class World:
         """Largest flow speed over the workspace (m/s)."""
         return max_flow_speed(self.flow)
 
+    @cached_property
+    def scale_table(self) -> tuple[FloatArray, FloatArray]:
+        """The frame's scale factor ``k(y)`` and its geometry [y0, dy], as the kernels take it (after the
+        scalars in ``params``): a table over the workspace's northings on a geographic field, the constant 1 on a metric one."""
+        geo = getattr(self.flow, "geo", None)
+        if geo is None:
+            return np.ones(1), np.array([0.0, 1.0])
+        return geo.scale_table(self.bounds.y_min, self.bounds.y_max)  # type: ignore[no-any-return]
+
+    @property
+    def scale_range(self) -> tuple[float, float]:
+        """The least and largest ``k`` over the workspace: a ground metre is ``k`` frame metres."""
+        table = self.scale_table[0]
+        return float(table.min()), float(table.max())
+
     @property
     def collision_spacing(self) -> float:
-        """Distance between collision samples along any segment: <= step/10 and <= the raster cell (SPEC 1)."""
-        return min(self.obstacles.cell, self.vessel.step_length / 10)
+        """Frame metres between collision samples along any segment: <= step/10 on the ground and <= the raster cell (SPEC 1)."""
+        return min(self.obstacles.cell, self.vessel.step_length * self.scale_range[0] / 10)
 
     @property
     def collision_samples(self) -> int:
-        """Samples per step: spacing <= step/10 and <= the raster cell (SPEC 1)."""
-        return max(10, math.ceil(self.vessel.step_length / self.obstacles.cell))
+        """Samples per step: spacing <= step/10 and <= the raster cell (SPEC 1) for the longest step in the frame."""
+        return max(10, math.ceil(self.vessel.step_length * self.scale_range[1] / self.obstacles.cell))
+
+    def ground_lengths(self, points: FloatArray) -> FloatArray:
+        """Ground metres of each leg of a polyline (k, 2) of frame metres (the kernels' midpoint rule over ``1 / k``)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        frame = np.hypot(*np.diff(p, axis=0).T)
+        kscale, kgeom = self.scale_table
+        if kscale.size == 1:
+            return np.asarray(frame / kscale[0])
+        t = (np.arange(k.EFFORT_SAMPLES) + 0.5) / k.EFFORT_SAMPLES
+        ys = p[:-1, 1:2] + t[None, :] * np.diff(p[:, 1])[:, None]
+        scale = np.interp(ys, kgeom[0] + kgeom[1] * np.arange(kscale.size), kscale)
+        return np.asarray(frame * (1.0 / scale).mean(axis=1))
 
     def check_free(self, name: str, point: FloatArray) -> None:
         """Raise ``InvalidInput`` unless ``point`` (2,) is finite, inside and not blocked."""
@@ -116,12 +167,14 @@ class World:
         b = self.bounds
         if isinstance(self.flow, LambField):
             va = self.flow.vortex_array
-            vort = np.column_stack([va[:, 0], va[:, 1], 1.0 / va[:, 2] ** 2, va[:, 3] / (2 * np.pi)])
-            grid = np.zeros((2, 1, 1))
+            vort = np.column_stack([va[:, 0], va[:, 1], 1.0 / va[:, 2] ** 2, va[:, 3] / (2 * np.pi), self.flow.drift_array])
+            grid = np.zeros((1, 2, 1, 1))
+            gtimes = np.zeros(1)
             ggeom = np.array([0.0, 0.0, 1.0, 1.0])
         elif isinstance(self.flow, GriddedField):
-            vort = np.zeros((0, 4))
+            vort = np.zeros((0, 6))
             grid = np.ascontiguousarray(self.flow.water_uv)
+            gtimes = self.flow.time_axis
             dx, dy = self.flow.spacing
             ggeom = np.array([self.flow.x[0], self.flow.y[0], dx, dy])
         else:
@@ -138,24 +191,30 @@ class World:
         params[k.P_MAX_STEPS] = self.max_steps
         params[k.P_LAMBDA] = self.goal_lambda
         params[k.P_COLLISION_SAMPLES] = self.collision_samples
+        params[k.P_T0] = self.start_time
         return WorldArrays(
             np.ascontiguousarray(vort, dtype=np.float64),
             grid.astype(np.float64),
+            np.ascontiguousarray(gtimes, dtype=np.float64),
             ggeom.astype(np.float64),
             np.ascontiguousarray(self.obstacles.blocked),
             self.obstacles.geometry,
-            params,
+            np.concatenate([params, self.scale_table[1], self.scale_table[0]]),
             headings(),
         )
 
-    def polyline_effort(self, points: FloatArray) -> float:
-        """Effort of following ``points`` (k, 2) m at the vessel's speed (SPEC 1 integral)."""
-        a = self.arrays
-        return float(k.polyline_effort(a.vort, a.grid, a.ggeom, a.params, np.ascontiguousarray(points, dtype=np.float64)))
+    def polyline_effort(self, points: FloatArray, departure: float | None = None) -> float:
+        """Effort of following ``points`` (k, 2) m at the vessel's speed from ``departure`` s (SPEC 1 integral through time)."""
+        t0 = self.departure_or_default(departure)
+        return float(k.polyline_effort(self.arrays, np.ascontiguousarray(points, dtype=np.float64), t0))
+
+    def step_efforts(self, trace: FloatArray, departure: float | None = None) -> FloatArray:
+        """Effort of each step (k - 1,) of a route's points (k, 2) m leaving at ``departure`` s; they sum to the route's effort."""
+        t0 = self.departure_or_default(departure)
+        return np.asarray(k.step_efforts(self.arrays, np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2), t0))
 
     def segment_blocked(self, a_xy: FloatArray, b_xy: FloatArray) -> bool:
         """Dense collision test of one segment (spacing no coarser than the raster)."""
-        w = self.arrays
         length = float(np.hypot(*(np.asarray(b_xy) - np.asarray(a_xy))))
         n = max(1, math.ceil(length / self.collision_spacing))
-        return bool(k.segment_blocked(w.obst, w.ogeom, w.params, a_xy[0], a_xy[1], b_xy[0], b_xy[1], n))
+        return bool(k.segment_blocked(self.arrays, a_xy[0], a_xy[1], b_xy[0], b_xy[1], n))

@@ -1,4 +1,5 @@
-"""A throwaway FlowRoute service and a headless browser, for the browser tests and the screenshot script.
+"""A throwaway FlowRoute service and a headless browser, for the browser tests and the screenshot script
+(test tooling: it lives with the tests, not in the viewer package).
 
 ``Sandbox`` runs the real ``flowroute serve`` as a subprocess on a temporary SQLite file and
 seeds it over HTTP only (a field from a scenario file, trained jobs), so what the viewer shows
@@ -23,6 +24,8 @@ import httpx
 import numpy as np
 
 CHROMIUM = "/usr/bin/chromium"
+CANVAS = 'canvas[data-engine^="three.js"]'
+"""The viewer's three.js canvas (the page has three canvases)."""
 CHROME_ARGS = [
     "--no-sandbox",
     "--use-angle=swiftshader",
@@ -79,7 +82,7 @@ class Sandbox:
             env=env,
             stdout=log,
             stderr=subprocess.STDOUT,
-            cwd=Path(__file__).resolve().parents[1],
+            cwd=Path(__file__).resolve().parents[2],
         )
         self.http = httpx.Client(base_url=self.url, timeout=60.0)
         try:
@@ -143,35 +146,94 @@ class Sandbox:
         self._tmp.cleanup()
 
 
+JET_TIMES = ("2024-03-01T00:00:00Z", "2024-03-02T00:00:00Z", "2024-03-03T00:00:00Z")
+JET_LATS = (-27.7, -27.25, -26.8)
+"""Where the jet of ``jet_currents`` runs at each of its times: it moves north by half the box a day."""
+JET_UPLOAD = {
+    "source": "netcdf",
+    "name": "moving jet",
+    "bbox": "-45.9,-27.9,-44.1,-26.6",
+    "time_start": JET_TIMES[0],
+    "time_end": JET_TIMES[-1],
+}
+"""The multipart form that uploads the whole file (all three times) as one field."""
+
+
+def jet_currents(path: Path) -> Path:
+    """A small NetCDF (time, lat, lon) of surface currents whose picture changes with time: an eastward jet
+    (1 m/s at its axis, 0.05 m/s off it) at latitude ``JET_LATS[k]`` on day ``k``."""
+    import pandas as pd
+    import xarray as xr
+
+    lon = np.round(np.arange(-46.0, -44.0 + 1e-9, 1 / 12), 6)
+    lat = np.round(np.arange(-28.0, -26.5 + 1e-9, 1 / 12), 6)
+    u = np.stack([np.broadcast_to(0.05 + 0.95 * np.exp(-(((lat - c) / 0.15) ** 2))[:, None], (lat.size, lon.size)) for c in JET_LATS])
+    v = np.zeros_like(u)
+    dims = ["time", "latitude", "longitude"]
+    attrs = {"units": "m s-1"}
+    ds = xr.Dataset(
+        {
+            "uo": (dims, u.astype("float32"), {**attrs, "standard_name": "eastward_sea_water_velocity"}),
+            "vo": (dims, v.astype("float32"), {**attrs, "standard_name": "northward_sea_water_velocity"}),
+        },
+        coords={
+            "time": ("time", pd.to_datetime([t.rstrip("Z") for t in JET_TIMES]).values, {"standard_name": "time", "axis": "T"}),
+            "latitude": ("latitude", lat.astype("float32"), {"standard_name": "latitude", "units": "degrees_north"}),
+            "longitude": ("longitude", lon.astype("float32"), {"standard_name": "longitude", "units": "degrees_east"}),
+        },
+    )
+    encoding: dict[str, dict[str, Any]] = {"time": {"units": "hours since 1950-01-01", "dtype": "float64"}}
+    encoding.update({c: {"_FillValue": None} for c in ("latitude", "longitude")})
+    ds.to_netcdf(path, engine="h5netcdf", encoding=encoding)
+    return path
+
+
 def launch_chromium(playwright: Any) -> Any:
     """The system Chromium, headless, software WebGL through SwiftShader."""
     return playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROME_ARGS)
 
 
-def open_viewer(browser: Any, url: str, width: int = 1600, height: int = 900) -> Any:
+def open_viewer(browser: Any, url: str, width: int = 1600, height: int = 900, timeout_ms: int = 30_000) -> Any:
     """A page on the viewer, returned once the three.js canvas and the GUI (sent over the websocket) are there."""
-    from playwright.sync_api import TimeoutError as PlaywrightTimeout
-
     page = browser.new_page(viewport={"width": width, "height": height})
     page.goto(url)
-    page.wait_for_selector('canvas[data-engine^="three.js"]', timeout=30_000)
-    page.get_by_text("Clear starts").wait_for(timeout=30_000)
-    # SwiftShader makes viser raise a "Software WebGL rendering detected" toast over the map; close it.
-    toast = page.locator(".mantine-Notification-root", has_text="Software WebGL")
-    try:
-        toast.wait_for(timeout=5_000)
-        toast.locator("button").first.click()
-        toast.wait_for(state="detached", timeout=5_000)
-    except PlaywrightTimeout:
-        pass  # no toast on this machine (hardware WebGL)
+    page.wait_for_selector(CANVAS, timeout=timeout_ms)
+    page.get_by_text("Clear starts").wait_for(timeout=timeout_ms)
+    close_toast(page)
     return page
 
 
-def world_to_pixel(camera: Any, point: Any) -> tuple[float, float]:
-    """Project a scene point with a viser client's camera to CSS pixels of the canvas (OpenCV camera convention)."""
+def close_toast(page: Any, timeout_ms: int = 5_000) -> None:
+    """SwiftShader makes viser raise a "Software WebGL rendering detected" toast over the map; close it."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    toast = page.locator(".mantine-Notification-root", has_text="Software WebGL")
+    try:
+        toast.wait_for(timeout=timeout_ms)
+        toast.locator("button").first.click()
+        toast.wait_for(state="detached", timeout=timeout_ms)
+    except PlaywrightTimeout:
+        pass  # no toast on this machine (hardware WebGL)
+
+
+def world_to_pixel(camera: Any, point: Any, canvas: tuple[float, float]) -> tuple[float, float]:
+    """Project a scene point with a viser client's camera to CSS pixels of the canvas (OpenCV camera convention).
+
+    ``canvas`` is the canvas's CSS (width, height) (``canvas_size``), not ``camera.image_width/height``:
+    those are drawing-buffer pixels, CSS pixels times the renderer's DPR, which viser lowers to 0.75
+    once software WebGL has drawn slowly for a few seconds (so after some tests, not before the first).
+    """
     import viser.transforms as tf
 
+    width, height = canvas
     rotation = tf.SO3(np.asarray(camera.wxyz)).as_matrix()
     pc = rotation.T @ (np.asarray(point, dtype=np.float64) - np.asarray(camera.position))
-    f = (camera.image_height / 2) / np.tan(camera.fov / 2)
-    return float(f * pc[0] / pc[2] + camera.image_width / 2), float(f * pc[1] / pc[2] + camera.image_height / 2)
+    f = (height / 2) / np.tan(camera.fov / 2)
+    return float(f * pc[0] / pc[2] + width / 2), float(f * pc[1] / pc[2] + height / 2)
+
+
+def canvas_size(page: Any) -> tuple[float, float]:
+    """The three.js canvas's CSS (width, height); it sits at the page's top left (the panel is docked right)."""
+    box = page.locator(CANVAS).bounding_box()
+    assert box is not None and box["x"] == box["y"] == 0, box
+    return float(box["width"]), float(box["height"])

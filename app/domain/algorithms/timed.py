@@ -1,0 +1,296 @@
+"""The time-dependent planner: minimum-effort routes for a given departure on a time-varying field.
+
+The yardstick of every ``effort_ratio``. A forward label-setting search from the start over the
+same lattice as the static ``Planner`` (nodes every ``cell`` m, 32 edge directions): each label
+carries its effort and its arrival time, and each edge is costed with the SPEC 1 effort
+integral sampled at every midpoint's own time (``t_dep + elapsed``). The vessel moves at its
+fixed ground speed, so a label's time is its ground path length over the speed (on a
+geographic field the kernels' ``ground_length`` of each frame leg).
+
+Labels are popped in effort order (efforts are non-negative), so the first goal label popped is
+the answer. A label at a node is dropped when a cheaper one there was expanded already and
+arrived no later (less ``time_tolerance`` s): "cheaper and as early" dominates. On a static
+field this is exact (a later arrival cannot lower a continuation's cost), so the answers are the
+static planner's; on a time-varying field it keeps, per node, the Pareto front of (effort,
+arrival time). On small drifting-vortex cases that front gives the exact optimum of a brute-force
+search over (x, y, t) states (tests); a tolerance of one cell's crossing time already lost 11 %.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from app.domain.algorithms.planner import MAX_NODES, lattice_offsets
+from app.domain.errors import InvalidInput
+from app.domain.fields.base import FloatArray
+from app.domain.navigation import kernels as k
+from app.domain.navigation.paths import PathResult, is_geographic
+from app.domain.navigation.world import World
+
+EDGE_UNKNOWN, EDGE_FREE, EDGE_BLOCKED = 0, 1, 2
+
+
+# --- a binary min-heap of (effort, label) pairs: labels are many per node, so no decrease-key ---
+
+
+@njit(cache=True, nogil=True)
+def _heap_push(hk, hv, size, key, val):  # type: ignore[no-untyped-def]
+    i = size
+    hk[i] = key
+    hv[i] = val
+    while i > 0:
+        p = (i - 1) >> 1
+        if hk[p] <= hk[i]:
+            break
+        hk[p], hk[i] = hk[i], hk[p]
+        hv[p], hv[i] = hv[i], hv[p]
+        i = p
+    return size + 1
+
+
+@njit(cache=True, nogil=True)
+def _heap_pop(hk, hv, size):  # type: ignore[no-untyped-def]
+    key = hk[0]
+    val = hv[0]
+    size -= 1
+    hk[0] = hk[size]
+    hv[0] = hv[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        c = left
+        if left + 1 < size and hk[left + 1] < hk[left]:
+            c = left + 1
+        if hk[i] <= hk[c]:
+            break
+        hk[c], hk[i] = hk[i], hk[c]
+        hv[c], hv[i] = hv[i], hv[c]
+        i = c
+    return key, val, size
+
+
+@njit(cache=True, nogil=True)
+def _grow(a, n):  # type: ignore[no-untyped-def]
+    out = np.empty(n, dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels):  # type: ignore[no-untyped-def]
+    """Forward search from (sx, sy) leaving at ``t_dep``.
+
+    Returns (chain of lattice nodes from the entry to the last node before the goal, effort,
+    arrival time, labels expanded); an empty chain when the goal is unreachable (or the label
+    budget ran out). ``edges`` (n_nodes * n_offsets,) caches each edge's collision test.
+    """
+    speed = w.params[k.P_SPEED]
+    n_nodes = nx * ny
+    n_off = offsets.shape[0]
+    earliest = np.full(n_nodes, np.inf)  # arrival time of the latest-expanded (i.e. earliest useful) label
+    count = np.zeros(n_nodes, dtype=np.int64)  # labels expanded per node (at most ``front``)
+    pend_e = np.full(n_nodes, np.inf)  # the cheapest label pushed per node, effort and time
+    pend_t = np.full(n_nodes, np.inf)
+    cap = 1 << 16
+    l_node = np.empty(cap, dtype=np.int64)
+    l_time = np.empty(cap)
+    l_parent = np.empty(cap, dtype=np.int64)
+    hcap = 1 << 18
+    hk = np.empty(hcap)
+    hv = np.empty(hcap, dtype=np.int64)
+    size = 0
+    n_labels = 0
+    # Entry legs: every free node within 2 cells reachable by a straight collision-free leg.
+    ci = round((sx - x0) / h)
+    cj = round((sy - y0) / h)
+    for j in range(max(0, cj - 2), min(ny, cj + 3)):
+        for i in range(max(0, ci - 2), min(nx, ci + 3)):
+            n = j * nx + i
+            if not free[n]:
+                continue
+            x = x0 + i * h
+            y = y0 + j * h
+            length = math.hypot(x - sx, y - sy)
+            if k.segment_blocked(w, sx, sy, x, y, max(1, math.ceil(length / coll_spacing))):
+                continue
+            if n_labels >= l_node.shape[0]:
+                l_node = _grow(l_node, 2 * n_labels)
+                l_time = _grow(l_time, 2 * n_labels)
+                l_parent = _grow(l_parent, 2 * n_labels)
+            l_node[n_labels] = n
+            l_time[n_labels] = t_dep + k.ground_length(w, sy, y, length) / speed
+            l_parent[n_labels] = -1
+            if size >= hk.shape[0]:
+                hk = _grow(hk, 2 * size)
+                hv = _grow(hv, 2 * size)
+            size = _heap_push(hk, hv, size, k.segment_effort(w, sx, sy, x, y, t_dep), n_labels)
+            n_labels += 1
+    expanded = 0
+    while size > 0:
+        d, lab, size = _heap_pop(hk, hv, size)
+        u = l_node[lab]
+        tu = l_time[lab]
+        if u < 0:  # a goal label: the cheapest way to the goal
+            chain_len = 0
+            p = l_parent[lab]
+            while p >= 0:
+                chain_len += 1
+                p = l_parent[p]
+            chain = np.empty(chain_len, dtype=np.int64)
+            p = l_parent[lab]
+            for m in range(chain_len - 1, -1, -1):
+                chain[m] = l_node[p]
+                p = l_parent[p]
+            return chain, d, tu, expanded
+        if tu >= earliest[u] - tol or count[u] >= front:
+            continue  # a cheaper label here was expanded, arriving about as early or earlier
+        earliest[u] = tu
+        count[u] += 1
+        expanded += 1
+        if n_labels + n_off + 1 >= max_labels:
+            break
+        if n_labels + n_off + 1 >= l_node.shape[0]:
+            l_node = _grow(l_node, 2 * l_node.shape[0])
+            l_time = _grow(l_time, 2 * l_time.shape[0])
+            l_parent = _grow(l_parent, 2 * l_parent.shape[0])
+        if size + n_off + 1 >= hk.shape[0]:
+            hk = _grow(hk, 2 * hk.shape[0])
+            hv = _grow(hv, 2 * hv.shape[0])
+        ui = u % nx
+        uj = u // nx
+        ux = x0 + ui * h
+        uy = y0 + uj * h
+        if near_goal[u]:
+            l_node[n_labels] = -1
+            l_time[n_labels] = tu + k.ground_length(w, uy, goal_y, math.hypot(goal_x - ux, goal_y - uy)) / speed
+            l_parent[n_labels] = lab
+            size = _heap_push(hk, hv, size, d + k.segment_effort(w, ux, uy, goal_x, goal_y, tu), n_labels)
+            n_labels += 1
+        for o in range(n_off):
+            vi = ui + offsets[o, 0]
+            vj = uj + offsets[o, 1]
+            if vi < 0 or vj < 0 or vi >= nx or vj >= ny:
+                continue
+            v = vj * nx + vi
+            if not free[v]:
+                continue
+            length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
+            vy = y0 + vj * h
+            tv = tu + k.ground_length(w, uy, vy, length) / speed
+            if tv >= earliest[v] - tol or count[v] >= front:
+                continue
+            e = u * n_off + o
+            if edges[e] == EDGE_UNKNOWN:
+                vx = x0 + vi * h
+                n_samples = max(1, math.ceil(length / coll_spacing))
+                edges[e] = EDGE_BLOCKED if k.segment_blocked(w, ux, uy, vx, vy, n_samples) else EDGE_FREE
+            if edges[e] == EDGE_BLOCKED:
+                continue
+            c = d + k.segment_effort(w, ux, uy, x0 + vi * h, vy, tu)
+            if c >= pend_e[v] and tv >= pend_t[v] - tol:
+                continue  # a pending label here is cheaper and about as early
+            if c < pend_e[v]:
+                pend_e[v] = c
+                pend_t[v] = tv
+            l_node[n_labels] = v
+            l_time[n_labels] = tv
+            l_parent[n_labels] = lab
+            size = _heap_push(hk, hv, size, c, n_labels)
+            n_labels += 1
+    return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded
+
+
+@dataclass(frozen=True)
+class TimedConfig:
+    """Lattice as the static planner's; ``time_tolerance`` in lattice-cell crossing times (0: a full
+    Pareto search), at most ``front`` labels expanded per node (the cheapest)."""
+
+    cell_fraction: float = 1.0 / 6.0
+    reach: int = 3
+    time_tolerance: float = 0.2
+    front: int = 6
+    max_labels: int = 40_000_000
+
+
+class TimedPlanner:
+    """Minimum-effort routes through a time-varying field for given departures; build once, query many starts."""
+
+    def __init__(self, world: World, config: TimedConfig | None = None) -> None:
+        self.world = world
+        self.config = config or TimedConfig()
+        b = world.bounds
+        # Frame metres: at most the fraction of a step on the ground wherever k is least (SPEC 4).
+        h = world.vessel.step_length * min(self.config.cell_fraction, 0.25) * world.scale_range[0]
+        if (b.width / h + 1) * (b.height / h + 1) > MAX_NODES:
+            h = math.sqrt(b.width * b.height / MAX_NODES)
+        self.cell = h
+        self.nx = math.floor(b.width / h) + 1
+        self.ny = math.floor(b.height / h) + 1
+        self.offsets = lattice_offsets(self.config.reach)
+        gx, gy = np.meshgrid(b.x_min + np.arange(self.nx) * h, b.y_min + np.arange(self.ny) * h)
+        nodes = np.column_stack([gx.ravel(), gy.ravel()])
+        self.free = ~world.obstacles.is_blocked(nodes) & b.contains(nodes)
+        goal = np.asarray(world.goal, dtype=np.float64)
+        near = self.free & (np.hypot(*(nodes - goal).T) <= 2 * h)
+        for n in np.flatnonzero(near):
+            near[n] = not world.segment_blocked(nodes[n], goal)
+        self.near_goal = near
+        self.edges = np.zeros(len(nodes) * len(self.offsets), dtype=np.int8)
+        self.last_expanded = 0
+
+    def route(self, start: FloatArray, departure: float | None = None) -> PathResult:
+        """The minimum-effort route from ``start`` (2,) m leaving at ``departure`` s (default: the field's first time)."""
+        start = np.asarray(start, dtype=np.float64)
+        w = self.world
+        t0 = w.departure_or_default(departure)
+        geographic = is_geographic(w)
+        s = (float(start[0]), float(start[1]))
+        if w.ground_lengths(np.vstack([start, w.goal]))[0] <= w.radius:
+            return PathResult(s, True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0, departure=t0, geographic=geographic)
+        b = w.bounds
+        tol = self.config.time_tolerance * self.cell / w.vessel.speed
+        chain, effort, arrival, expanded = _timed_search(
+            w.arrays, b.x_min, b.y_min, self.cell, self.nx, self.ny, self.offsets, self.free, self.edges,
+            float(w.goal[0]), float(w.goal[1]), self.near_goal, s[0], s[1], t0, tol, self.config.front, w.collision_spacing,
+            self.config.max_labels,
+        )  # fmt: skip
+        self.last_expanded = int(expanded)
+        if len(chain) == 0:
+            return PathResult(s, False, 0, 0.0, 0.0, 0.0, start[None].copy(), None, departure=t0, geographic=geographic)
+        nodes = np.column_stack([b.x_min + (chain % self.nx) * self.cell, b.y_min + (chain // self.nx) * self.cell])
+        points = np.vstack([start, nodes, np.asarray(w.goal, dtype=np.float64)])
+        seg = w.ground_lengths(points)
+        points = points[np.concatenate([[True], seg > 0])]
+        duration = float(arrival - t0)
+        return PathResult(
+            start=s,
+            reached=True,
+            steps=len(points) - 1,
+            effort=float(effort),
+            time=duration,
+            distance=float(seg.sum()),
+            points=points,
+            effort_ratio=1.0,
+            departure=t0,
+            beyond_data_s=w.beyond_data(t0, duration),
+            geographic=geographic,
+        )
+
+    def routes(self, starts: FloatArray, departure: float | None = None) -> list[PathResult]:
+        return [self.route(s, departure) for s in np.atleast_2d(starts)]
+
+
+def check_window(window: tuple[float, float] | None) -> tuple[float, float] | None:
+    """A departure window [start, end] s with start <= end, both finite."""
+    if window is None:
+        return None
+    lo, hi = float(window[0]), float(window[1])
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
+        raise InvalidInput("departure_window", "must be [start, end] with start <= end")
+    return lo, hi

@@ -1,0 +1,160 @@
+"""Abuse benchmark: does the API stay responsive and bounded while heavy requests run?
+
+    python bench/bench_abuse.py [--backends sqlite postgresql] [--plans 4] [--uploads 8]
+
+For each backend, one `flowroute serve` (no embedded worker, no viewer) and, at once:
+- ``--plans`` heavy ``/plan`` requests (fine vessel steps on the Exp 1 field, each its own
+  planner build of several seconds, under FLOWROUTE_MAX_PLAN_WORK);
+- ``--uploads`` concurrent netCDF-4 uploads (distinct files, what ``copernicusmarine.subset()``
+  writes);
+- a probe sending GET /healthz every 20 ms.
+Printed: /healthz p50/p99/max while the load ran, the server's RSS before and after, and whether
+it stayed up. Targets (issue 11): p99 <= 100 ms, server up, RSS growth <= 300 MB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, cast
+
+import httpx
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench_service import PG_ADMIN, start_server, stop  # beside this file: one server launcher for the benchmarks
+
+from app.services.demo import EXP1
+from tests.unit.currents_files import write_currents
+
+BOX = "-45.5,-27.5,-44.5,-27.0"
+TIME = "2024-03-01T11:00:00Z"
+STEPS = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
+"""One vessel step per heavy plan: a planner of its own each (no cache hit), ~1e8 samples of work."""
+
+
+def rss_mb(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def exp1_field(client: httpx.Client) -> str:
+    """The demo's Exp 1 field with a perturbed last vortex: a new field (and planner build) each run."""
+    vortices = [dict(v) for v in cast(list[dict[str, float]], EXP1["vortices"])]
+    vortices[3]["gamma"] = 50 + float(np.random.rand())
+    body = {**EXP1, "name": f"abuse-{uuid.uuid4().hex[:6]}", "vortices": vortices}
+    response = client.post("/v1/fields", json=body)
+    response.raise_for_status()
+    return str(response.json()["id"])
+
+
+def run(backend: str, plans: int, uploads: int, tmp: Path) -> dict[str, Any]:
+    schema = f"abuse_{uuid.uuid4().hex[:8]}"
+    if backend == "sqlite":
+        url = f"sqlite:///{tmp / f'{schema}.db'}"
+    else:
+        import psycopg
+
+        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+            conn.execute(f"CREATE SCHEMA {schema}")
+        url = f"postgresql+psycopg://postgres@127.0.0.1:5432/test?options=-csearch_path%3D{schema}"
+    env = {"DATABASE_URL": url, "FLOWROUTE_EMBEDDED_WORKER": "false", "FLOWROUTE_DEMO_FIELD": "false", "FLOWROUTE_VIEWER": "false"}
+    proc, base = start_server(env, tmp / f"{backend}.log")
+    try:
+        files = [
+            write_currents(tmp / f"{backend}-{i}.nc", lon_range=(-46.0, -44.0), lat_range=(-28.0, -26.5), attrs={"title": f"{uuid.uuid4()}"}).read_bytes()
+            for i in range(uploads)
+        ]
+        with httpx.Client(base_url=base, timeout=1800) as client:  # one fine plan alone took 55-80 s on the shared 2-core machine
+            field = exp1_field(client)
+            time.sleep(1.0)
+            rss_before = rss_mb(proc.pid)
+            latencies: list[float] = []
+            done = threading.Event()
+
+            def probe() -> None:
+                with httpx.Client(base_url=base, timeout=60) as p:
+                    while not done.is_set():
+                        started = time.perf_counter()
+                        p.get("/healthz").raise_for_status()
+                        latencies.append(time.perf_counter() - started)
+                        time.sleep(0.02)
+
+            def plan(step: float) -> int:
+                body = {"goal": [100, 50], "starts": [[10, 20], [12, 80]], "vessel": {"step_length": step}}
+                return client.post(f"/v1/fields/{field}/plan", json=body).status_code
+
+            def upload(data: bytes) -> int:
+                form = {"source": "netcdf", "bbox": BOX, "time": TIME}
+                return client.post("/v1/fields", files={"file": ("c.nc", data, "application/x-netcdf")}, data=form).status_code
+
+            prober = threading.Thread(target=probe, daemon=True)
+            prober.start()
+            started = time.monotonic()
+            with ThreadPoolExecutor(plans + uploads) as pool:
+                plan_codes = pool.map(plan, STEPS[:plans])
+                upload_codes = pool.map(upload, files)
+                codes = list(plan_codes) + list(upload_codes)
+            wall = time.monotonic() - started
+            done.set()
+            prober.join(60)
+            up = proc.poll() is None
+            rss_after = rss_mb(proc.pid) if up else float("nan")
+        ms = np.array(latencies) * 1000
+        return {
+            "backend": backend,
+            "wall_s": wall,
+            "codes": sorted(set(codes)),
+            "probes": len(ms),
+            "p50": float(np.percentile(ms, 50)),
+            "p99": float(np.percentile(ms, 99)),
+            "max": float(ms.max()),
+            "rss_before": rss_before,
+            "rss_after": rss_after,
+            "up": up,
+        }
+    finally:
+        stop(proc)
+        if backend == "postgresql":
+            import psycopg
+
+            with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+                conn.execute(f"DROP SCHEMA IF EXISTS {schema} CASCADE")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backends", nargs="+", default=["sqlite", "postgresql"])
+    parser.add_argument("--plans", type=int, default=4)
+    parser.add_argument("--uploads", type=int, default=8)
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for backend in args.backends:
+            rows.append(run(backend, args.plans, args.uploads, Path(tmp)))
+    print(f"{'backend':<11} {'wall s':>7} {'answers':<12} {'probes':>6} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'RSS before':>10} {'after MB':>9} {'growth':>7}  up")
+    ok = True
+    for r in rows:
+        growth = r["rss_after"] - r["rss_before"]
+        print(
+            f"{r['backend']:<11} {r['wall_s']:7.1f} {','.join(map(str, r['codes'])):<12} {r['probes']:6d} {r['p50']:7.1f} {r['p99']:7.1f} "
+            f"{r['max']:7.1f} {r['rss_before']:10.0f} {r['rss_after']:9.0f} {growth:7.0f}  {r['up']}"
+        )
+        ok &= r["up"] and r["p99"] <= 100 and growth <= 300
+    print("targets: p99 <= 100 ms, server up, RSS growth <= 300 MB:", "met" if ok else "NOT met")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    raise SystemExit(main())

@@ -1,0 +1,142 @@
+"""Time in the viewer, as plain functions: the field's time axis, route times and vessel positions.
+
+The API speaks the field's units (ISO-8601 UTC on geographic fields, seconds on metric ones);
+the viewer computes in field seconds (UNIX s on geographic fields, like the service) and turns
+them back into the field's units for requests, the slider and the route table.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+
+from frontend.geometry import FloatArray, format_quantity
+
+
+def to_seconds(value: str | float) -> float:
+    """An API time (ISO-8601 with Z, or seconds) -> field seconds."""
+    if isinstance(value, str):
+        text = value.strip()
+        stamp = datetime.fromisoformat(text[:-1] + "+00:00" if text.endswith(("Z", "z")) else text)
+        return (stamp if stamp.tzinfo else stamp.replace(tzinfo=UTC)).timestamp()
+    return float(value)
+
+
+def to_api(seconds: float, geographic: bool) -> str | float:
+    """Field seconds -> what the API takes as ``departure`` or ``time``: ISO-8601 UTC, or seconds."""
+    if geographic:
+        return datetime.fromtimestamp(round(seconds), tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return round(float(seconds), 6)
+
+
+def time_text(seconds: float, geographic: bool) -> str:
+    """A time as the route table and the panel show it: ``2016-09-14 12:00`` UTC, or ``95 s`` / ``2.5 h``."""
+    if geographic:
+        return datetime.fromtimestamp(round(seconds), tz=UTC).strftime("%Y-%m-%d %H:%M")
+    return format_quantity(seconds, "s")
+
+
+@dataclass(frozen=True)
+class TimeAxis:
+    """The slider's axis: field seconds ``first``..``last``, shown in ``unit`` (h or s) from ``first``.
+
+    ``snapshots`` are the field's own times (the slider's marks); ``last`` may run past the
+    last snapshot so vessels can be followed to their arrival (the flow holds the last snapshot).
+    """
+
+    first: float
+    last: float
+    snapshots: tuple[float, ...]
+    geographic: bool
+
+    @classmethod
+    def of_field(cls, field: Mapping[str, Any], geographic: bool, until: float | None = None) -> TimeAxis | None:
+        """The field's axis, or None for a field with one time (nothing to scrub: the slider is hidden)."""
+        times = sorted(to_seconds(t) for t in field.get("times") or [])
+        if len(times) < 2:
+            return None
+        last = times[-1] if until is None else max(times[-1], until)
+        return cls(times[0], last, tuple(times), geographic)
+
+    @property
+    def unit(self) -> str:
+        """Hours on geographic fields and on metric spans over two hours, else seconds."""
+        return "h" if self.geographic or self.last - self.first > 7200 else "s"
+
+    @property
+    def scale(self) -> float:
+        return 3600.0 if self.unit == "h" else 1.0
+
+    @property
+    def span(self) -> float:
+        """Slider units from the first time to the last."""
+        return (self.last - self.first) / self.scale
+
+    @property
+    def step(self) -> float:
+        """A round step giving about 50-120 positions over the span (1, 2 or 5 times a power of ten)."""
+        raw = self.span / 120
+        power = 10.0 ** math.floor(math.log10(raw))
+        return next(m * power for m in (1, 2, 5, 10) if m * power >= raw)
+
+    @property
+    def slider_max(self) -> float:
+        """The span rounded up to a whole step, so the slider's end is a value its steps reach."""
+        return round(math.ceil(self.span / self.step - 1e-9) * self.step, 6)
+
+    def to_slider(self, seconds: float) -> float:
+        return (seconds - self.first) / self.scale
+
+    def from_slider(self, value: float) -> float:
+        return self.first + float(value) * self.scale
+
+    def marks(self) -> tuple[tuple[float, str], ...]:
+        """The snapshots, labelled (``09-15 12h`` on geographic fields, ``+40 s`` on metric ones)."""
+        out = []
+        for t in self.snapshots:
+            text = datetime.fromtimestamp(round(t), tz=UTC).strftime("%m-%d %Hh") if self.geographic else f"{self.to_slider(t):g}"
+            out.append((round(self.to_slider(t), 6), text))
+        return tuple(out)
+
+
+WGS84_E2 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
+"""WGS84's squared eccentricity (the service's GeoFrame is an ellipsoidal Mercator on it)."""
+
+
+def point_times(path: Mapping[str, Any], uniform: bool) -> FloatArray:
+    """Field seconds at each of a route's points.
+
+    A learned route's points are its steps, each ``dt`` long even when blocked (``uniform``); a
+    planner's route keeps the vessel's constant ground speed along a polyline whose first and
+    last legs may be shorter, so its time is shared by ground length. On geographic fields the
+    points' frame is conformal Mercator, stretched by ``k ~ 1 / (cos(lat) N(lat))`` away from its
+    centre latitude, so each leg's frame length is divided by ``k`` at its mid-latitude, as the
+    service's kernels do (by frame length, a day's voyage from 10°S to 40°S was 45 min off mid-way).
+    """
+    points = np.asarray(path["points"], dtype=np.float64).reshape(-1, 2)
+    depart, duration = to_seconds(path["departure"]), float(path["time"])
+    if len(points) < 2:
+        return np.full(len(points), depart)
+    if uniform:
+        share = np.linspace(0.0, 1.0, len(points))
+    else:
+        legs = np.hypot(*np.diff(points, axis=0).T)
+        if path.get("lonlat"):
+            lat = np.deg2rad(np.asarray(path["lonlat"], dtype=np.float64).reshape(-1, 2)[:, 1])
+            mid = 0.5 * (lat[1:] + lat[:-1])
+            legs = legs * np.cos(mid) / np.sqrt(1.0 - WGS84_E2 * np.sin(mid) ** 2)
+        along = np.concatenate([[0.0], np.cumsum(legs)])
+        share = along / along[-1] if along[-1] > 0 else np.linspace(0.0, 1.0, len(points))
+    return np.asarray(depart + duration * share, dtype=np.float64)
+
+
+def vessel_position(points: Sequence[Sequence[float]], times: FloatArray, t: float) -> tuple[float, float]:
+    """Where the vessel is at ``t`` (m): on its route, linear between points; at the start before it leaves,
+    at the end after it arrives."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return float(np.interp(t, times, p[:, 0])), float(np.interp(t, times, p[:, 1]))

@@ -1,0 +1,100 @@
+"""Revision 0004: a database written with the old equirectangular frame keeps its places.
+
+Rows are written at revision 0003 as the old code stored them (metres about the field's centre,
+x = R cos(lat0) dlon, y = R dlat), then upgraded; on SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sqlalchemy import Engine, select
+
+from app.services.sources import NetcdfSource, geo_frame
+from app.storage.blobs import put_blob
+from app.storage.checkpoints import checkpoint_blob_id
+from app.storage.db import make_engine, make_session_factory
+from app.storage.migrate import upgrade
+from app.storage.models import Blob, FieldRecord, JobRecord
+from tests.integration.conftest import Database, postgres_available
+from tests.unit.currents_files import write_currents
+
+OLD_R = 6_371_008.8
+GOAL = (-44.5, -26.9)
+START = (-45.6, -27.7)
+ISLAND = [(-45.0, -27.3), (-44.8, -27.3), (-44.8, -27.1), (-45.0, -27.1)]
+
+
+def old_xy(lonlat: list[tuple[float, float]] | tuple[float, float], lon0: float, lat0: float) -> list[list[float]]:
+    p = np.asarray(lonlat, dtype=np.float64).reshape(-1, 2)
+    m = np.deg2rad(1.0) * OLD_R
+    return np.column_stack([(p[:, 0] - lon0) * m * np.cos(np.deg2rad(lat0)), (p[:, 1] - lat0) * m]).tolist()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def engine(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Engine]:
+    if request.param == "postgresql" and not postgres_available():
+        pytest.skip("PostgreSQL at 127.0.0.1:5432 is unreachable")
+    db = Database(request.param, tmp_path)
+    request.addfinalizer(db.drop)
+    engine = make_engine(db.url)
+    upgrade(engine, "0003")
+    yield engine
+    engine.dispose()
+
+
+def test_old_frame_rows_are_moved_to_the_conformal_frame_and_learned_jobs_retrain(engine: Engine, tmp_path: Path) -> None:
+    path = write_currents(tmp_path / "currents.nc")
+    data = path.read_bytes()
+    source = NetcdfSource()
+    prepared = source.build(source.spec({"bbox": [-46.0, -28.0, -44.0, -26.5], "time": "2024-03-01T11:00:00Z"}, data), data, 10**6)
+    frame = geo_frame(prepared.flow)
+    assert frame is not None
+    lon0, lat0 = frame.lon0, frame.lat0
+    corners = old_xy([(-46.0, -28.0), (-44.0, -26.5)], lon0, lat0)
+    sessions = make_session_factory(engine)
+    with sessions.begin() as session:
+        blob = put_blob(session, "field", data)
+        session.add(FieldRecord(
+            id="f", spec_hash="h", name="old", source="netcdf", spec={**prepared.spec, "starts": old_xy(START, lon0, lat0)},
+            bounds={"x_min": corners[0][0], "x_max": corners[1][0], "y_min": corners[0][1], "y_max": corners[1][1]},
+            grid_shape=[2, 2], v_fm=9.0, geo={"lon0": lon0, "lat0": lat0}, data_blob_id=blob,
+        ))  # fmt: skip
+        session.flush()
+        common = {"field_id": "f", "algorithm": "qlearning", "reward": "energy", "episodes": 100, "seed": 0, "vessel": {"speed": 1.0, "step_length": 5000.0},
+                  "hyperparameters": {}, "max_steps": 200, "goal": old_xy(GOAL, lon0, lat0)[0], "obstacles": [old_xy(ISLAND, lon0, lat0)]}  # fmt: skip
+        policy, curve = put_blob(session, "policy", b"old policy"), put_blob(session, "curve", b"old curve")
+        session.add(JobRecord(id="learned", status="succeeded", attempts=1, episodes_done=100, env_steps=5000, goal_rate=1.0,
+                              policy_blob_id=policy, curve_blob_id=curve, **common))  # fmt: skip
+        session.add(JobRecord(id="failed", status="failed", attempts=3, error="boom", **common))
+        session.flush()
+        session.add(Blob(id=checkpoint_blob_id("learned"), kind="checkpoint", content_type="application/octet-stream", size=3, data=b"old"))
+
+    upgrade(engine)
+
+    with sessions() as session:
+        field = session.get(FieldRecord, "f")
+        assert field is not None
+        assert field.bounds == pytest.approx(prepared.flow.bounds.to_dict())
+        assert field.grid_shape == [prepared.flow.y.size, prepared.flow.x.size]  # type: ignore[attr-defined]
+        assert field.v_fm < 9.0
+        assert frame.to_lonlat(np.asarray(field.spec["starts"]))[0] == pytest.approx(START, abs=1e-9)
+        for job_id in ("learned", "failed"):
+            job = session.get(JobRecord, job_id)
+            assert job is not None
+            assert frame.to_lonlat(np.asarray([job.goal]))[0] == pytest.approx(GOAL, abs=1e-9)
+            assert frame.to_lonlat(np.asarray(job.obstacles[0])) == pytest.approx(np.asarray(ISLAND), abs=1e-9)
+        learned, failed = session.get(JobRecord, "learned"), session.get(JobRecord, "failed")
+        assert learned is not None and failed is not None
+        assert (learned.status, learned.attempts, learned.episodes_done, learned.policy_blob_id, learned.curve_blob_id) == (
+            "queued",
+            0,
+            0,
+            None,
+            None,
+        )
+        assert (failed.status, failed.attempts, failed.error) == ("failed", 3, "boom")
+        remaining = set(session.scalars(select(Blob.id)))
+        assert remaining == {blob}  # the old policy, curve and checkpoint are gone; the field's NetCDF stays

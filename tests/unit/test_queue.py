@@ -1,0 +1,127 @@
+"""The job lifecycle (app/storage/queue.py) with the real migrations, on SQLite and PostgreSQL: fast, no server."""
+
+from __future__ import annotations
+
+import logging
+import uuid
+from collections.abc import Iterator
+from datetime import timedelta
+from pathlib import Path
+
+import pytest
+from sqlalchemy import text
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.storage import queue
+from app.storage.db import make_engine, make_session_factory
+from app.storage.migrate import upgrade
+from app.storage.models import BatchRecord, FieldRecord, JobRecord, JobStatus, utcnow
+from tests.integration.conftest import Database, postgres_available
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def sessions(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[sessionmaker[Session]]:
+    """The real migrations on a SQLite file, or on a PostgreSQL schema of its own (the claim's
+    ``FOR UPDATE SKIP LOCKED`` path)."""
+    if request.param == "postgresql" and not postgres_available():
+        pytest.skip("PostgreSQL at 127.0.0.1:5432 is unreachable")
+    db = Database(request.param, tmp_path)
+    request.addfinalizer(db.drop)
+    engine = make_engine(db.url)
+    upgrade(engine)
+    factory = make_session_factory(engine)
+    with factory.begin() as session:
+        session.add(FieldRecord(id="f", spec_hash="h", name="f", source="lamb", spec={}, bounds={}, grid_shape=[2, 2], v_fm=1.0))
+    yield factory
+    engine.dispose()
+
+
+def add_jobs(sessions: sessionmaker[Session], n: int, batch: str | None = None, start: int = 0) -> list[str]:
+    """``n`` queued jobs created one second apart from ``start`` s (so their order is the creation order)."""
+    ids = []
+    with sessions.begin() as session:
+        if batch is not None and session.get(BatchRecord, batch) is None:
+            session.add(BatchRecord(id=batch, field_id="f", spec={}))
+            session.flush()
+        for i in range(n):
+            job_id = f"{batch or 'single'}-{start + i}-{uuid.uuid4().hex[:6]}"
+            session.add(
+                JobRecord(
+                    id=job_id, field_id="f", batch_id=batch, algorithm="q_learning", reward="energy", episodes=10, seed=i,
+                    goal=[1, 1], obstacles=[], vessel={}, hyperparameters={}, max_steps=10,
+                    created_at=utcnow() + timedelta(seconds=start + i),
+                )
+            )  # fmt: skip
+            ids.append(job_id)
+    return ids
+
+
+def claim(sessions: sessionmaker[Session], worker: str = "w") -> queue.Claim | None:
+    with sessions.begin() as session:
+        return queue.claim(session, worker)
+
+
+def test_a_single_job_is_not_starved_by_a_batch_ahead_of_it(sessions: sessionmaker[Session]) -> None:
+    add_jobs(sessions, 20, batch="big", start=0)
+    (single,) = add_jobs(sessions, 1, start=100)
+    first = claim(sessions)
+    assert first is not None and first[0] == single
+
+
+def test_batches_take_turns(sessions: sessionmaker[Session]) -> None:
+    add_jobs(sessions, 5, batch="a", start=0)
+    add_jobs(sessions, 5, batch="b", start=50)
+    order = [claim(sessions) for _ in range(4)]
+    assert [c[0].split("-")[0] for c in order if c] == ["a", "b", "a", "b"]
+
+
+def test_cancel_batch_cancels_queued_and_flags_running_in_one_go(sessions: sessionmaker[Session], caplog: pytest.LogCaptureFixture) -> None:
+    ids = add_jobs(sessions, 4, batch="x")
+    other = add_jobs(sessions, 1, start=10)
+    running = claim(sessions)
+    assert running is not None and running[0] == other[0]
+    running = claim(sessions)
+    assert running is not None and running[0] == ids[0]
+    with caplog.at_level(logging.INFO, logger="flowroute.queue"), sessions.begin() as session:
+        assert queue.cancel_batch(session, "x") == (3, 1)
+    with sessions() as session:
+        statuses = {j.id: (j.status, j.cancel_requested) for j in session.query(JobRecord)}
+    assert statuses[ids[0]] == (JobStatus.RUNNING, True)
+    assert all(statuses[i] == (JobStatus.CANCELLED, True) for i in ids[1:])
+    assert statuses[other[0]] == (JobStatus.RUNNING, False)
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("job_outcome")]
+    assert len(lines) == 3 and all("from=queued to=cancelled" in line for line in lines)
+    assert claim(sessions) is None
+
+
+def test_release_requeues_without_counting_and_finish_is_fenced(sessions: sessionmaker[Session]) -> None:
+    (job,) = add_jobs(sessions, 1)
+    first = claim(sessions, "w1")
+    assert first == (job, 1)
+    with sessions.begin() as session:
+        assert queue.release(session, "w1", first)
+    second = claim(sessions, "w2")
+    assert second == (job, 1)
+    with sessions.begin() as session:
+        assert not queue.finish(session, "w1", first, JobStatus.SUCCEEDED)  # w1 no longer owns it
+        assert queue.finish(session, "w2", second, JobStatus.FAILED, error="x")
+    with sessions.begin() as session:
+        assert queue.cancel(session, [job]) == (0, 0)  # terminal: unchanged
+        assert session.get(JobRecord, job).status == JobStatus.FAILED  # type: ignore[union-attr]
+
+
+def test_the_database_refuses_statuses_outside_the_lifecycle(sessions: sessionmaker[Session]) -> None:
+    add_jobs(sessions, 1)
+    with pytest.raises(IntegrityError), sessions.begin() as session:
+        session.execute(text("UPDATE jobs SET status = 'paused'"))
+    with pytest.raises(IntegrityError), sessions.begin() as session:
+        session.execute(text("UPDATE jobs SET status = 'running', worker_id = NULL"))
+
+
+def test_transition_table() -> None:
+    assert queue.allowed(JobStatus.QUEUED, JobStatus.RUNNING)
+    assert queue.allowed(JobStatus.RUNNING, JobStatus.QUEUED)
+    assert not queue.allowed(JobStatus.SUCCEEDED, JobStatus.QUEUED)
+    assert not queue.allowed(JobStatus.QUEUED, JobStatus.SUCCEEDED)
+    assert all(not queue.TRANSITIONS[s] for s in JobStatus if s.is_terminal)

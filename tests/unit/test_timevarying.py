@@ -1,0 +1,248 @@
+"""Time-varying fields: closed forms, T = 1 identical to static, the timed planner vs brute force, strategies."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.domain.algorithms.planner import Planner
+from app.domain.algorithms.strategies import Strategy, StrategyPlanner, cut_polyline
+from app.domain.algorithms.timed import TimedConfig, TimedPlanner
+from app.domain.algorithms.training import Algorithm, train
+from app.domain.errors import InvalidInput
+from app.domain.experiments import load_scenario, parse_scenario
+from app.domain.fields.base import Bounds
+from app.domain.fields.gridded import GriddedField
+from app.domain.fields.lamb import LambField, Vortex, lamb_velocity
+from app.domain.navigation import kernels as k
+from app.domain.navigation.paths import rollout
+from app.domain.navigation.rewards import Reward
+from app.domain.navigation.vessel import Vessel
+from app.domain.navigation.world import World
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+
+
+def drifting_world(drift: tuple[float, float] = (0.5, 0.0)) -> World:
+    """24 x 24 m, one vortex drifting across the straight line from (2, 12) to (22, 12)."""
+    flow = LambField(Bounds(0, 24, 0, 24), (Vortex(6, 8, 4, 30, *drift), Vortex(18, 16, 3, -20)))
+    return World(flow, (22.0, 12.0), Vessel(speed=1.0, step_length=8.0))
+
+
+def test_drifting_vortex_matches_its_closed_form() -> None:
+    world = drifting_world((0.3, -0.2))
+    rng = np.random.default_rng(1)
+    for t in (0.0, 7.5, 40.0):
+        pts = rng.uniform(0, 24, (20, 2))
+        moved = np.array([[6 + 0.3 * t, 8 - 0.2 * t, 4, 30], [18, 16, 3, -20]], dtype=np.float64)
+        expected = lamb_velocity(moved, pts)
+        compiled = np.array([k.flow_at(world.arrays, x, y, t) for x, y in pts])
+        np.testing.assert_allclose(compiled, expected, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(world.flow.velocity(pts, t), expected, rtol=1e-12)
+
+
+def linear_field() -> GriddedField:
+    """Uniform flow whose u is 0.1, 0.5, 0.3 m/s at t = 0, 100, 300 s."""
+    x = np.arange(0.0, 50.0, 5.0)
+    y = np.arange(0.0, 40.0, 5.0)
+    u = np.stack([np.full((y.size, x.size), c) for c in (0.1, 0.5, 0.3)])
+    return GriddedField(x, y, u, np.zeros_like(u), times=np.array([0.0, 100.0, 300.0]))
+
+
+@pytest.mark.parametrize(("t", "u"), [(-50.0, 0.1), (0.0, 0.1), (25.0, 0.2), (100.0, 0.5), (200.0, 0.4), (300.0, 0.3), (1e6, 0.3)])
+def test_flow_is_linear_in_time_and_clamped(t: float, u: float) -> None:
+    field = linear_field()
+    world = World(field, (40.0, 20.0), Vessel(step_length=3.0))
+    assert k.flow_at(world.arrays, 12.3, 17.0, t)[0] == pytest.approx(u, abs=1e-12)
+    assert field.velocity(np.array([[12.3, 17.0]]), t)[0, 0] == pytest.approx(u, abs=1e-12)
+    assert field.snapshot(t).velocity(np.array([[3.0, 3.0]]))[0, 0] == pytest.approx(u, abs=1e-12)
+
+
+def test_effort_samples_each_midpoint_at_its_own_time() -> None:
+    """Heading north at 1 m/s for 20 s through u(t) = 0.1 + 0.004 t: the SPEC midpoint rule, each sample at its time."""
+    world = World(linear_field(), (40.0, 35.0), Vessel(speed=1.0, step_length=3.0))
+    effort = world.polyline_effort(np.array([[10.0, 5.0], [10.0, 25.0]]), departure=10.0)
+    times = 10.0 + (np.arange(8) + 0.5) / 8 * 20.0
+    expected = np.mean(1.0 + (0.1 + 0.004 * times) ** 2) * 20.0
+    assert effort == pytest.approx(expected, rel=1e-12)
+    assert world.beyond_data(250.0, 100.0) == pytest.approx(50.0)
+    assert world.beyond_data(0.0, 100.0) == 0.0
+
+
+def test_one_snapshot_is_exactly_the_static_field() -> None:
+    x = np.linspace(0, 30, 11)
+    y = np.linspace(0, 20, 9)
+    gx, gy = np.meshgrid(x, y)
+    u, v = 0.3 * np.sin(gx / 5), 0.2 * np.cos(gy / 4)
+    static = World(GriddedField(x, y, u, v), (25.0, 15.0), Vessel(step_length=2.0))
+    one = World(GriddedField(x, y, u[None], v[None], times=np.array([5000.0])), (25.0, 15.0), Vessel(step_length=2.0))
+    pts = np.array([[1.0, 1.0], [12.0, 7.0], [20.0, 18.0], [29.0, 3.0]])
+    for departure in (None, -1e5, 0.0, 7e5):
+        assert static.polyline_effort(pts, departure) == one.polyline_effort(pts, departure) == static.polyline_effort(pts)
+    lamb = LambField(Bounds(0, 120, 0, 100), (Vortex(30, 30, 10, -50), Vortex(70, 70, 10, 50)))
+    still = LambField(lamb.bounds, tuple(Vortex(v.x, v.y, v.delta, v.gamma, 0.0, 0.0) for v in lamb.vortices))
+    a, b = World(lamb, (110, 90), Vessel()), World(still, (110, 90), Vessel())
+    line = np.array([[10.0, 20.0], [60.0, 50.0], [110.0, 90.0]])
+    assert a.polyline_effort(line, 123.0) == b.polyline_effort(line)
+
+
+def test_static_tabular_learning_ignores_the_time_axis() -> None:
+    """One time bin on a static field: the same Q-table and routes as before time existed, for any departure."""
+    world = load_scenario(SCENARIOS / "paper-exp1.json").world
+    one = train(world, Algorithm.QLEARNING, Reward.ENERGY, 300, 3)
+    again = train(world, Algorithm.QLEARNING, Reward.ENERGY, 300, 3)
+    np.testing.assert_array_equal(one.policy.q, again.policy.q)
+    starts = np.array([[10.0, 20.0], [80.0, 10.0]])
+    early, late = rollout(world, one.policy, starts), rollout(world, one.policy, starts, departure=5e4)
+    assert [p.effort for p in early] == [p.effort for p in late]
+    assert late[0].departure == 5e4 and late[0].to_dict()["arrival"] == pytest.approx(5e4 + late[0].time)
+
+
+@pytest.mark.parametrize("name", ["paper-exp1"])
+def test_timed_planner_on_a_static_field_is_the_static_optimum(name: str) -> None:
+    scenario = load_scenario(SCENARIOS / f"{name}.json")
+    starts = scenario.starts[[0, 3]]
+    timed = TimedPlanner(scenario.world).routes(starts)
+    static = Planner(scenario.world).routes(starts)
+    for a, b, reference in zip(timed, static, [52.9, 36.4], strict=True):
+        assert a.reached and a.effort == pytest.approx(reference, rel=0.02)
+        assert a.effort <= b.effort * 1.005
+        assert a.time == pytest.approx(a.distance / scenario.vessel.speed)
+
+
+def closed_form(flow: LambField, pts: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Drifting Lamb vortices (n, 2) at per-point times: paper eq. (9) about the moved centres."""
+    out = np.zeros_like(pts)
+    for v in flow.vortices:
+        dx = pts[:, 0] - (v.x + v.drift_u * times)
+        dy = pts[:, 1] - (v.y + v.drift_v * times)
+        r2 = np.maximum(dx * dx + dy * dy, 1e-300)
+        f = v.gamma * -np.expm1(-r2 / v.delta**2) / (2 * np.pi * r2)
+        out[:, 0] -= f * dy
+        out[:, 1] += f * dx
+    return out
+
+
+def brute_force(world: World, h: float, start: tuple[int, int], max_moves: int) -> float:
+    """Exact least effort over every 8-neighbour lattice path of at most ``max_moves`` moves.
+
+    States (node, a, b): a axial and b diagonal moves so far fix the time exactly,
+    ``(a + b sqrt 2) h / V``. Efforts from the NumPy closed form (not the kernels).
+    """
+    flow = world.flow
+    b_ = world.bounds
+    nx = round(b_.width / h) + 1
+    ny = round(b_.height / h) + 1
+    speed = world.vessel.speed
+    gx, gy = np.meshgrid(b_.x_min + np.arange(nx) * h, b_.y_min + np.arange(ny) * h)
+    nodes = np.column_stack([gx.ravel(), gy.ravel()])
+    goal = np.asarray(world.goal)
+    moves = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
+
+    def effort(p0: np.ndarray, p1: np.ndarray, t0: float) -> np.ndarray:
+        d = p1 - p0
+        length = np.hypot(*d.T)
+        dur = length / speed
+        heading = np.where(length[:, None] > 0, d / np.maximum(length, 1e-300)[:, None] * speed, 0.0)
+        acc = np.zeros(len(p0))
+        for s in (np.arange(8) + 0.5) / 8:
+            pts = p0 + s * d
+            times = t0 + s * dur
+            uv = closed_form(flow, pts, times)
+            acc += ((heading - uv) ** 2).sum(axis=1)
+        return acc * dur / 8
+
+    best: dict[tuple[int, int], np.ndarray] = {}
+    init = np.full(nx * ny, np.inf)
+    init[start[1] * nx + start[0]] = 0.0
+    best[(0, 0)] = init
+    answer = math.inf
+    near = np.hypot(*(nodes - goal).T) <= 2 * h + 1e-9
+    for total in range(max_moves + 1):
+        for a in range(total + 1):
+            b = total - a
+            cur = best.get((a, b))
+            if cur is None:
+                continue
+            t = (a + b * math.sqrt(2)) * h / speed
+            live = np.flatnonzero(np.isfinite(cur))
+            leg = live[near[live]]
+            if len(leg):
+                answer = min(answer, float(np.min(cur[leg] + effort(nodes[leg], np.repeat(goal[None], len(leg), 0), t))))
+            for dx, dy in moves:
+                i, j = live % nx + dx, live // nx + dy
+                ok = (i >= 0) & (j >= 0) & (i < nx) & (j < ny)
+                src, dst = live[ok], (j * nx + i)[ok]
+                key = (a + 1, b) if dx == 0 or dy == 0 else (a, b + 1)
+                if key[0] + key[1] > max_moves:
+                    continue
+                cost = cur[src] + effort(nodes[src], nodes[dst], t)
+                arr = best.setdefault(key, np.full(nx * ny, np.inf))
+                np.minimum.at(arr, dst, cost)
+    return answer
+
+
+@pytest.mark.parametrize("drift", [(0.5, 0.0), (0.0, 0.4)])
+def test_timed_planner_is_within_two_percent_of_brute_force(drift: tuple[float, float]) -> None:
+    world = drifting_world(drift)
+    planner = TimedPlanner(world, TimedConfig(cell_fraction=0.25, reach=1))
+    h = planner.cell
+    assert h == 2.0
+    route = planner.route(np.array([2.0, 12.0]))
+    exact = brute_force(world, h, (1, 6), 22)
+    assert route.reached
+    assert route.effort == pytest.approx(exact, rel=0.02)
+    # The route's own accounting is the time-integrated effort of its points.
+    assert route.effort == pytest.approx(world.polyline_effort(route.points), rel=1e-9)
+
+
+def test_strategies_through_time_order() -> None:
+    world = drifting_world((0.5, 0.0))
+    start = np.array([2.0, 12.0])
+    efforts = {s: StrategyPlanner(world, s, replan_every=4.0).route(start).effort for s in Strategy}
+    assert efforts[Strategy.TIMED] <= efforts[Strategy.STATIC] * 1.0001
+    assert efforts[Strategy.TIMED] <= efforts[Strategy.REPLAN] * 1.0001
+    assert efforts[Strategy.REPLAN] <= efforts[Strategy.STATIC] * 1.05
+    static_world = drifting_world((0.0, 0.0))
+    same = {s: StrategyPlanner(static_world, s).route(start).effort for s in Strategy}
+    assert same[Strategy.STATIC] == same[Strategy.REPLAN]
+    assert same[Strategy.TIMED] == pytest.approx(same[Strategy.STATIC], rel=0.01)
+
+
+def test_cut_polyline() -> None:
+    pts = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 4.0]])
+    head, whole = cut_polyline(pts, 5.0)
+    assert not whole
+    np.testing.assert_allclose(head, [[0, 0], [3, 0], [3, 2]])
+    assert cut_polyline(pts, 7.0)[1]
+
+
+def test_tabular_time_bins_learn_on_a_drifting_field() -> None:
+    world = drifting_world((0.5, 0.0))
+    result = train(world, Algorithm.QLEARNING, Reward.ENERGY, 300, 0, {"time_bins": 4, "grid_x": 8, "grid_y": 8})
+    assert result.policy.q.shape == (4, 8, 8, 16)
+    paths = rollout(world, result.policy, np.array([[2.0, 12.0]]), departure=3.0)
+    assert paths[0].departure == 3.0
+    with pytest.raises(InvalidInput, match="time_bins"):
+        train(world, Algorithm.QLEARNING, Reward.ENERGY, 10, 0, {"time_bins": 0})
+
+
+def test_scenario_drift_and_departure() -> None:
+    data = {
+        "bounds": {"x_min": 0, "x_max": 24, "y_min": 0, "y_max": 24},
+        "vortices": [{"x": 6, "y": 8, "delta": 4, "gamma": 30, "drift": [0.5, 0]}],
+        "goal": [22, 12],
+        "starts": [[2, 12]],
+        "departure": 12.5,
+        "vessel": {"speed": 1.5},
+    }
+    scenario = parse_scenario(data)
+    assert scenario.departure == 12.5 and scenario.vessel.speed == 1.5
+    assert isinstance(scenario.flow, LambField) and scenario.flow.vortices[0].drift_u == 0.5
+    with pytest.raises(InvalidInput, match=r"scenario\.vortices\[0\]\.drift"):
+        parse_scenario({**data, "vortices": [{"x": 6, "y": 8, "delta": 4, "gamma": 30, "drift": [1]}]})
+    with pytest.raises(InvalidInput, match=r"scenario\.departure"):
+        parse_scenario({**data, "departure": "soon"})
