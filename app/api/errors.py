@@ -8,6 +8,7 @@ The 422 body has FastAPI's own validation shape, so clients read one format:
 
 from __future__ import annotations
 
+import logging
 import re
 
 from fastapi import FastAPI, Request
@@ -19,6 +20,8 @@ from sqlalchemy import exc as sa_exc
 from app.domain.cmems_errors import TIMEOUT, ServiceUnavailable
 from app.domain.errors import InvalidInput
 from app.services.errors import Conflict, NotFound
+
+log = logging.getLogger("flowroute.api")
 
 _PART = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
 
@@ -99,9 +102,11 @@ ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
 """Documented on every /v1 route so clients (and schema fuzzers) know every answer they may get."""
 
 
-def database_unavailable_response(_request: Request, exc: Exception) -> JSONResponse:
-    """The database went away (restart, failover, network): 503, never 500, so clients retry."""
+def database_unavailable_response(request: Request, exc: Exception) -> JSONResponse:
+    """The database went away (restart, failover, network): 503, never 500, so clients retry.
+    The client learns only the exception's class; the log has its message."""
     reason = type(getattr(exc, "orig", None) or exc).__name__
+    log.warning("503 database_unavailable on %s %s: %s", request.method, request.url.path, getattr(exc, "orig", None) or exc)
     return JSONResponse(
         status_code=503,
         content={"detail": {"code": "database_unavailable", "message": f"the database is unavailable ({reason}); retry shortly"}},

@@ -14,8 +14,12 @@ service never commits its caller's writes."""
 
 from __future__ import annotations
 
+import logging
 import sqlite3
+import sys
 import threading
+import time
+import traceback
 from collections import deque
 from typing import Any
 
@@ -23,6 +27,8 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import ORMExecuteState, Session, SessionTransaction, sessionmaker
+
+log = logging.getLogger("flowroute.db")
 
 SQLITE_BUSY_TIMEOUT_S = 30
 WROTE = "flowroute_wrote"
@@ -57,10 +63,14 @@ def make_engine(url: str) -> Engine:
     def _on_begin(connection: Any) -> None:
         dbapi_connection = connection.connection.dbapi_connection
         if not writers.enter(dbapi_connection, SQLITE_BUSY_TIMEOUT_S):
+            holder = writers.describe_holder()
+            log.warning("no SQLite turn within %d s: %s", SQLITE_BUSY_TIMEOUT_S, holder)
             raise sa_exc.OperationalError(
                 "BEGIN IMMEDIATE",
                 None,
-                sqlite3.OperationalError(f"database is locked: no turn among this process's transactions within {SQLITE_BUSY_TIMEOUT_S} s"),
+                sqlite3.OperationalError(
+                    f"database is locked: no turn among this process's transactions within {SQLITE_BUSY_TIMEOUT_S} s ({holder.splitlines()[0]})"
+                ),
             )
         try:
             connection.exec_driver_sql("BEGIN IMMEDIATE")
@@ -91,22 +101,25 @@ class WriterQueue:
     def __init__(self) -> None:
         self._mutex = threading.Lock()
         self._holder: object | None = None
-        self._waiting: deque[tuple[threading.Event, object]] = deque()
+        self._holder_thread: int | None = None
+        self._held_since = 0.0
+        self._waiting: deque[tuple[threading.Event, object, int]] = deque()
 
     def enter(self, owner: object, timeout: float) -> bool:
         """Wait for ``owner``'s turn; False after ``timeout`` s without one."""
+        me = threading.get_ident()
         with self._mutex:
             if self._holder is None and not self._waiting:
-                self._holder = owner
+                self._hand_to(owner, me)
                 return True
             turn = threading.Event()
-            self._waiting.append((turn, owner))
+            self._waiting.append((turn, owner, me))
         if turn.wait(timeout):
             return True
         with self._mutex:
             if turn.is_set():
                 return True  # handed over just as the wait ran out
-            self._waiting.remove((turn, owner))
+            self._waiting.remove((turn, owner, me))
             return False
 
     def leave(self, owner: object) -> None:
@@ -115,10 +128,25 @@ class WriterQueue:
             if self._holder is not owner:
                 return
             if self._waiting:
-                turn, self._holder = self._waiting.popleft()
+                turn, owner, thread = self._waiting.popleft()
+                self._hand_to(owner, thread)
                 turn.set()
             else:
-                self._holder = None
+                self._holder = self._holder_thread = None
+
+    def _hand_to(self, owner: object, thread: int) -> None:
+        self._holder, self._holder_thread, self._held_since = owner, thread, time.monotonic()
+
+    def describe_holder(self) -> str:
+        """Who holds the turn, for how long, and where its thread is now (what a timed-out waiter logs)."""
+        with self._mutex:
+            thread, since, waiting = self._holder_thread, self._held_since, len(self._waiting)
+        if thread is None:
+            return f"no holder now, {waiting} waiting"
+        names = {t.ident: t.name for t in threading.enumerate()}
+        frame = sys._current_frames().get(thread)
+        where = "".join(traceback.format_stack(frame)[-12:]) if frame is not None else "(thread gone)\n"
+        return f"held for {time.monotonic() - since:.1f} s by thread {names.get(thread, thread)}, {waiting} waiting; it is at:\n{where}"
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:

@@ -171,6 +171,14 @@ def ray_head(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
 
 BACKENDS = ["sqlite", "postgresql"]
 
+SERVER_LOGS: dict[str, Path] = {}
+"""The log file of each long-lived ``service``, by URL, for tests that show it when they fail."""
+
+
+def server_log_tail(url: str, chars: int = 6000) -> str:
+    log = SERVER_LOGS.get(url)
+    return log.read_text(errors="replace")[-chars:] if log is not None else "(no log)"
+
 
 @pytest.fixture(params=BACKENDS)
 def backend(request: pytest.FixtureRequest) -> str:
@@ -197,6 +205,7 @@ def service(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFac
     if request.param == "postgresql":
         env["RAY_ADDRESS"] = request.getfixturevalue("ray_head")
     server = Server(env, tmp / "server.log")
+    SERVER_LOGS[server.url] = server.log
     try:
         yield server.url
     finally:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from app.domain.algorithms.policy import TabularPolicy, policy_from_bytes
-from tests.integration.conftest import unique_field, wait_for_job
+from tests.integration.conftest import server_log_tail, unique_field, wait_for_job
 
 GOAL = [110, 90]
 ISLAND = [[50, 45], [60, 45], [60, 55], [50, 55]]
@@ -165,7 +165,8 @@ def test_fifty_concurrent_submissions_all_complete(client: httpx.Client, service
 
     with ThreadPoolExecutor(50) as pool:
         responses = list(pool.map(submit, range(50)))
-    assert [r.status_code for r in responses] == [202] * 50, [r.text for r in responses if r.status_code != 202][:3]
+    refused = [r.text for r in responses if r.status_code != 202]
+    assert not refused, f"{len(refused)} of 50 refused: {refused[:3]}\nserver log:\n{server_log_tail(service)}"
     ids = {r.json()["id"] for r in responses}
     assert len(ids) == 50
     listed = client.get("/v1/jobs", params={"field_id": field_id, "limit": 500}).json()
