@@ -8,6 +8,7 @@ import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
+import anyio.to_thread
 from fastapi import Depends, FastAPI
 from fastapi_offline import FastAPIOffline
 
@@ -39,6 +40,7 @@ def create_app(settings: Settings | None = None, run_worker: bool | None = None)
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         heap.limit_arenas()  # before the threadpool's threads exist: they share few arenas and reuse freed memory
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.api_threads
         engine = make_engine(settings.database_url)
         upgrade(engine)
         sessions = make_session_factory(engine)

@@ -40,6 +40,9 @@ class Settings(BaseSettings):
     keep_alive_seconds: int = Field(
         default=30, ge=1, description="How long `serve` keeps an idle HTTP connection open: longer than clients' pool expiry (httpx 5 s, aiohttp 15 s), so a client never reuses one the server is closing."
     )
+    api_threads: int = Field(
+        default=40, ge=1, le=1000, description="Threads that run the API's blocking work (sync routes, imports, route queries): more answer a burst sooner, each may hold a database connection."
+    )
     max_episodes: int = Field(default=200_000, ge=1, description="Cap on a job's episodes.")
     max_batch_jobs: int = Field(default=200, ge=1, description="Cap on the jobs of one batch.")
     max_starts: int = Field(default=1000, ge=1, description="Cap on starts per path query (`/paths`, `/plan`, `/evaluations`).")

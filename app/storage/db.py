@@ -145,8 +145,14 @@ class WriterQueue:
             return f"no holder now, {waiting} waiting"
         names = {t.ident: t.name for t in threading.enumerate()}
         frame = sys._current_frames().get(thread)
-        where = "".join(traceback.format_stack(frame)[-12:]) if frame is not None else "(thread gone)\n"
+        where = "".join(_our_frames(traceback.extract_stack(frame))) if frame is not None else "(thread gone)\n"
         return f"held for {time.monotonic() - since:.1f} s by thread {names.get(thread, thread)}, {waiting} waiting; it is at:\n{where}"
+
+
+def _our_frames(stack: traceback.StackSummary) -> list[str]:
+    """The project's frames of ``stack`` and the innermost three: where our code waits, and on what."""
+    ours = [f for f in stack[:-3] if "site-packages" not in f.filename and "/lib/python3" not in f.filename]
+    return traceback.format_list([*ours, *stack[-3:]])
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:
@@ -182,3 +188,15 @@ def end_read(session: Session) -> None:
     if session.new or session.dirty or session.deleted or session.info.get(WROTE):
         raise PendingWrites("end_read on a transaction that has written: compute before the first write")
     session.commit()
+
+
+def end_transaction(session: Session, failed: bool) -> None:
+    """End whatever transaction ``session`` still has open, as closing it would, but now: after a
+    failure, or with writes its owner did not commit, roll back; a read is committed, so the objects
+    it loaded stay readable."""
+    if not session.in_transaction():
+        return
+    if failed or session.new or session.dirty or session.deleted or session.info.get(WROTE):
+        session.rollback()
+    else:
+        session.commit()

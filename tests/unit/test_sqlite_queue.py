@@ -14,7 +14,7 @@ import pytest
 from sqlalchemy import Engine, text
 from sqlalchemy.exc import IntegrityError
 
-from app.storage.db import make_engine, make_session_factory
+from app.storage.db import WriterQueue, make_engine, make_session_factory
 
 
 @pytest.fixture
@@ -64,3 +64,26 @@ def test_a_failed_or_abandoned_transaction_gives_up_its_turn(engine: Engine) -> 
     assert time.monotonic() - started < 5.0  # a leaked turn would hold this for the whole 30 s timeout
     with engine.connect() as connection:
         assert [row[0] for row in connection.execute(text("SELECT waiter FROM turns ORDER BY waiter"))] == [3]
+
+
+def test_a_waiter_that_times_out_can_name_the_holder_and_where_it_is() -> None:
+    queue = WriterQueue()
+    holding, release = threading.Event(), threading.Event()
+
+    def hold_the_turn_while_sleeping() -> None:
+        assert queue.enter("slow", 1.0)
+        holding.set()
+        release.wait(10)
+        queue.leave("slow")
+
+    holder = threading.Thread(target=hold_the_turn_while_sleeping, name="slow-writer")
+    holder.start()
+    assert holding.wait(5)
+    assert not queue.enter("late", 0.2)
+    described = queue.describe_holder()
+    release.set()
+    holder.join(5)
+    assert described.startswith("held for ") and "by thread slow-writer, 0 waiting" in described, described
+    assert "hold_the_turn_while_sleeping" in described and "release.wait(10)" in described, described
+    assert queue.enter("late", 1.0)  # the timed-out waiter left the line: the turn is free again
+    assert queue.describe_holder().startswith("held for ")

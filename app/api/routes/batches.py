@@ -6,14 +6,14 @@ from typing import Any
 
 from fastapi import APIRouter, status
 
-from app.api.deps import RoutesDep, SessionDep, SettingsDep
+from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
 from app.schemas.jobs import BatchCreate, BatchCreated, BatchPublic
 from app.services import batches as svc
 from app.services.errors import NotFound
 from app.storage import queue
 from app.storage.models import BatchRecord
 
-router = APIRouter(prefix="/v1/batches", tags=["batches"])
+router = APIRouter(prefix="/v1/batches", tags=["batches"], route_class=SessionRoute)
 
 
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=BatchCreated)

@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
-from app.api.deps import RoutesDep, SessionDep, SettingsDep
+from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
 from app.api.errors import ServiceDown
 from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, route_document
 from app.domain.errors import InvalidInput
@@ -27,7 +27,7 @@ from app.services.fields import MAX_GRID_SAMPLES
 from app.services.limits import check_obstacles
 from app.storage.models import FieldRecord
 
-router = APIRouter(prefix="/v1/fields", tags=["fields"])
+router = APIRouter(prefix="/v1/fields", tags=["fields"], route_class=SessionRoute)
 
 
 MAX_NAME_CHARS = 200

@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
-from app.api.deps import RoutesDep, SessionDep, SettingsDep
+from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
 from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, require_finite, route_document
 from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.jobs import CurveOut, JobCreate, JobPublic
@@ -17,7 +17,7 @@ from app.services.errors import Conflict
 from app.storage.blobs import OCTET_STREAM, get_blob
 from app.storage.models import JobStatus
 
-router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"], route_class=SessionRoute)
 
 INLINE_POINTS = 8 * 200
 """Path queries of up to this many route points (starts x max_steps) on a loaded job skip the thread pool (see ``job_paths``)."""
