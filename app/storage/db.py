@@ -2,15 +2,16 @@
 concurrent writers wait for each other instead of failing on a lock upgrade.
 
 SQLite's busy handler polls, sleeping up to 100 ms between tries, so under contention a waiter
-can lose the lock again and again (40 threads of 5 ms transactions: p99 wait 3.3 s, a burst of
-submissions on a loaded machine past the 30 s timeout, answered 503). So within one process the
+can lose the lock again and again (40 threads of 5 ms transactions: p99 wait 3.3 s). So within one process the
 transactions queue first, in arrival order (``WriterQueue``); SQLite's busy timeout remains for
 other processes (the CLI). ``python bench/bench_sqlite_queue.py`` measures both.
 
 The price: on SQLite every transaction, a read too, holds the write lock. So services end a
 read (``end_read``) before slow work, and write in a short transaction that the caller (a
 route, the CLI, start-up) commits. ``end_read`` refuses a transaction that has written: a
-service never commits its caller's writes."""
+service never commits its caller's writes. Routes end whatever is left in the endpoint's own
+call (``end_transaction``, app/api/deps.py): waiting for a pool thread with the turn held
+deadlocked a burst."""
 
 from __future__ import annotations
 
