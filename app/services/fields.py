@@ -139,7 +139,12 @@ def field_data(session: Session, record: FieldRecord) -> bytes | None:
 
 
 def flow_of(session: Session, record: FieldRecord) -> FlowField:
-    """The field's flow object, loaded once per process; the read ends before the (slow) import."""
+    """The field's flow object, loaded once per process; the read ends before the (slow) import,
+    and before waiting for another thread's import of it (on SQLite it would hold everyone's turn)."""
+    flow = _flows.peek(record.id)
+    if flow is not None:
+        return flow
+    end_read(session)
 
     def build() -> FlowField:
         data = field_data(session, record)
