@@ -224,9 +224,9 @@ class ViewerState:
         out: list[tuple[Start, tuple[int, int, int]]] = []
         for job, paths in self.drawn_routes():
             rgb = geo.route_color(job["algorithm"], job["reward"])
-            out += [(tl.vessel_position(p["points"], tl.point_times(p, uniform=True), self.time), rgb) for p in paths if p["points"]]
+            out += [(tl.vessel_position(p["points"], tl.point_times(p), self.time), rgb) for p in paths if p["points"]]
         out += [
-            (tl.vessel_position(p["points"], tl.point_times(p, uniform=False), self.time), geo.PLANNER_RGB)
+            (tl.vessel_position(p["points"], tl.point_times(p), self.time), geo.PLANNER_RGB)
             for p in self.planner_routes
             if p["points"]
         ]

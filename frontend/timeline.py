@@ -104,35 +104,10 @@ class TimeAxis:
         return tuple(out)
 
 
-WGS84_E2 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
-"""WGS84's squared eccentricity (the service's GeoFrame is an ellipsoidal Mercator on it)."""
-
-
-def point_times(path: Mapping[str, Any], uniform: bool) -> FloatArray:
-    """Field seconds at each of a route's points.
-
-    A learned route's points are its steps, each ``dt`` long even when blocked (``uniform``); a
-    planner's route keeps the vessel's constant ground speed along a polyline whose first and
-    last legs may be shorter, so its time is shared by ground length. On geographic fields the
-    points' frame is conformal Mercator, stretched by ``k ~ 1 / (cos(lat) N(lat))`` away from its
-    centre latitude, so each leg's frame length is divided by ``k`` at its mid-latitude, as the
-    service's kernels do (by frame length, a day's voyage from 10°S to 40°S was 45 min off mid-way).
-    """
-    points = np.asarray(path["points"], dtype=np.float64).reshape(-1, 2)
-    depart, duration = to_seconds(path["departure"]), float(path["time"])
-    if len(points) < 2:
-        return np.full(len(points), depart)
-    if uniform:
-        share = np.linspace(0.0, 1.0, len(points))
-    else:
-        legs = np.hypot(*np.diff(points, axis=0).T)
-        if path.get("lonlat"):
-            lat = np.deg2rad(np.asarray(path["lonlat"], dtype=np.float64).reshape(-1, 2)[:, 1])
-            mid = 0.5 * (lat[1:] + lat[:-1])
-            legs = legs * np.cos(mid) / np.sqrt(1.0 - WGS84_E2 * np.sin(mid) ** 2)
-        along = np.concatenate([[0.0], np.cumsum(legs)])
-        share = along / along[-1] if along[-1] > 0 else np.linspace(0.0, 1.0, len(points))
-    return np.asarray(depart + duration * share, dtype=np.float64)
+def point_times(path: Mapping[str, Any]) -> FloatArray:
+    """Field seconds at each of a route's points: its departure plus the answer's ``point_time``, the
+    service's own clock (a leg takes its ground length over the speed, a blocked step ``dt``)."""
+    return np.asarray(to_seconds(path["departure"]) + np.asarray(path["point_time"], dtype=np.float64), dtype=np.float64)
 
 
 def vessel_position(points: Sequence[Sequence[float]], times: FloatArray, t: float) -> tuple[float, float]:

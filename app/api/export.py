@@ -72,7 +72,7 @@ def _path_result(path: dict[str, Any]) -> PathResult:
         distance=float(path["distance"]),
         points=np.asarray(path["points"], dtype=np.float64).reshape(-1, 2),
         effort_ratio=path["effort_ratio"],
-        extra={key: path[key] for key in ("lonlat", "start_lonlat") if key in path},
+        extra={key: path[key] for key in ("lonlat", "start_lonlat", "point_time", "departure") if key in path},
     )
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import xml.etree.ElementTree as ET
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 import numpy as np
@@ -107,7 +108,8 @@ def to_geojson(paths: list[PathResult], algorithm: str | None = None, geographic
 
 
 def to_gpx(paths: list[PathResult], algorithm: str | None = None) -> str:
-    """GPX 1.1 with one ``<rte>`` per route, as OpenCPN and chart plotters import it.
+    """GPX 1.1 with one ``<rte>`` per route, as OpenCPN and chart plotters import it; each ``<rtept>``
+    carries its ``<time>`` when the route answer gave its clock (the API's routes).
 
     Raises ``InvalidInput("format", ...)`` unless every route carries lon/lat.
     """
@@ -132,10 +134,23 @@ def to_gpx(paths: list[PathResult], algorithm: str | None = None) -> str:
         ET.SubElement(rte, f"{{{GPX_NS}}}number").text = str(i + 1)
         if algorithm:
             ET.SubElement(rte, f"{{{GPX_NS}}}type").text = algorithm
-        for lon, lat in _coordinates(path, True):
-            ET.SubElement(rte, f"{{{GPX_NS}}}rtept", {"lat": repr(float(lat)), "lon": repr(float(lon))})
+        times = _point_times(path)
+        for j, (lon, lat) in enumerate(_coordinates(path, True)):
+            point = ET.SubElement(rte, f"{{{GPX_NS}}}rtept", {"lat": repr(float(lat)), "lon": repr(float(lon))})
+            if times is not None:
+                ET.SubElement(point, f"{{{GPX_NS}}}time").text = times[j]
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _point_times(path: PathResult) -> list[str] | None:
+    """The UTC time at each route point (``xsd:dateTime``, a chart plotter's ETA), from the route answer's ISO
+    ``departure`` and per-point ``point_time`` s; None when the route does not carry them."""
+    departure, offsets = path.extra.get("departure"), path.extra.get("point_time")
+    if not isinstance(departure, str) or offsets is None:
+        return None
+    start = datetime.fromisoformat(departure).astimezone(UTC)
+    return [(start + timedelta(seconds=float(s))).strftime("%Y-%m-%dT%H:%M:%SZ") for s in offsets]
 
 
 def render_routes(

@@ -30,6 +30,7 @@ UNITS: dict[str, str] = {
     "distance_to_goal": "m",
     "distance_to_goal_km": "km",
     "points": "m (local frame, x east, y north)",
+    "point_time": "s after departure",
     "lonlat": "degrees (lon, lat; WGS 84)",
 }
 """What every number of a route answer is measured in; sent with each answer."""
@@ -85,6 +86,9 @@ class PathPublic(BaseModel):
     distance_to_goal: float = Field(description="m from the route's last point to the goal.")
     distance_to_goal_km: float | None = Field(default=None, description="Geographic fields: distance_to_goal in km.")
     points: list[Point] = Field(description="[[x, y], ...] m, the start first.")
+    point_time: list[float] = Field(
+        description="s after departure at each point, on the clock the effort integral runs on: a leg takes its ground length over the speed, a blocked step dt."
+    )
     lonlat: list[LonLat] | None = Field(default=None, description="Geographic fields: points in [lon, lat] degrees.")
     lattice: LatticeOut | None = Field(
         default=None, description="The static planner's routes (static fields): the lattice it searched. Absent from the time-dependent planner's."

@@ -111,6 +111,7 @@ def route_public(path: PathResult, world: World, geo: GeoFrame | None, planned: 
     out = path.to_dict()
     points = np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
     out["step_effort"] = np.round(world.step_efforts(points, path.departure), 6).tolist()
+    out["point_time"] = np.round(world.point_times(points, path.departure) - path.departure, 3).tolist()
     out["duration"] = iso_duration(path.time)
     end = points[-1] if len(points) else np.asarray(path.start, dtype=np.float64)
     to_goal = float(world.ground_lengths(np.vstack([end, np.asarray(world.goal, dtype=np.float64)]))[0])

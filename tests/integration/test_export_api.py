@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import xml.etree.ElementTree as ET
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,15 @@ def gpx_routes(text: str) -> list[tuple[str, list[list[float]]]]:
     assert root.tag == f"{{{GPX_NS}}}gpx" and root.get("version") == "1.1"
     return [
         (rte.findtext(f"{{{GPX_NS}}}type") or "", [[float(p.get("lon", "nan")), float(p.get("lat", "nan"))] for p in rte.iter(f"{{{GPX_NS}}}rtept")])
+        for rte in root.iter(f"{{{GPX_NS}}}rte")
+    ]
+
+
+def gpx_times(text: str) -> list[list[datetime]]:
+    """The ``<time>`` of every ``<rtept>`` of every ``<rte>``."""
+    root = ET.fromstring(text)
+    return [
+        [datetime.fromisoformat(p.findtext(f"{{{GPX_NS}}}time") or "") for p in rte.iter(f"{{{GPX_NS}}}rtept")]
         for rte in root.iter(f"{{{GPX_NS}}}rte")
     ]
 
@@ -73,6 +83,11 @@ def test_job_paths_and_plan_export_on_a_geographic_field(client: httpx.Client, t
         assert [kind for kind, _ in routes] == ["qlearning", "qlearning"]
         for (_, points), path in zip(routes, paths, strict=True):
             np.testing.assert_allclose(points, path["lonlat"], atol=1e-9)
+        for times, path in zip(gpx_times(gpx.text), paths, strict=True):  # each point's ETA, on the answer's clock
+            depart = datetime.fromisoformat(path["departure"])
+            want = [(depart + timedelta(seconds=t)).replace(microsecond=0) for t in path["point_time"]]
+            assert [abs((got - w).total_seconds()) <= 1 for got, w in zip(times, want, strict=True)] == [True] * len(want)
+            assert times[0] == depart and abs((times[-1] - datetime.fromisoformat(path["arrival"])).total_seconds()) <= 1
     # ?format= wins over Accept; */* and unknown types are the JSON answer.
     assert client.post(f"/v1/jobs/{job_id}/paths?format=json", json=body, headers={"accept": "application/gpx+xml"}).json()["paths"] == paths
     assert client.post(f"/v1/jobs/{job_id}/paths", json=body, headers={"accept": "*/*"}).json()["paths"] == paths

@@ -107,6 +107,8 @@ def test_the_route_answer_states_units_reasons_and_per_step_effort(client: httpx
         assert math.fsum(path.step_effort) == pytest.approx(path.effort, rel=1e-5)
         assert len(path.step_effort) == len(path.points) - 1
         assert path.duration.startswith("PT") and path.distance_to_goal <= 12.0
+        assert len(path.point_time) == len(path.points) and path.point_time[0] == 0.0
+        assert path.point_time[-1] == pytest.approx(path.time, abs=1e-2) and min(np.diff(path.point_time)) > 0
 
     job = client.post("/v1/jobs", json={"field_id": field["id"], "goal": [110, 90], "algorithm": "qlearning", "episodes": 3, "max_steps": 15})
     wait_for_job(client, job.json()["id"], {"succeeded"}, timeout=120)
@@ -115,6 +117,7 @@ def test_the_route_answer_states_units_reasons_and_per_step_effort(client: httpx
     assert not path.reached and path.effort_ratio is None  # a route that never arrived has no ratio ...
     assert path.reason == f"max_steps (15) reached at {path.distance_to_goal:.4g} m from the goal"  # ... but a reason
     assert math.fsum(path.step_effort) == pytest.approx(path.effort, rel=1e-5)
+    assert np.diff(path.point_time) == pytest.approx(np.full(path.steps, path.time / path.steps), abs=1e-3)  # one dt a step, blocked or not
 
     evaluation = client.post(f"/v1/jobs/{job.json()['id']}/evaluations", json={"move_vortex": 1, "percent": 10, "starts_lonlat": [[0, 0]]})
     assert evaluation.status_code == 422 and "not geographic" in evaluation.text  # starts_lonlat is accepted, and judged

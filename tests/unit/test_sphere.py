@@ -128,6 +128,25 @@ def test_a_route_across_the_box_is_its_geodesic_length_and_effort(atlantic: Worl
     assert atlantic.polyline_effort(path.points[[*moved, moved[-1] + 1]]) == pytest.approx(moved_effort, rel=1e-9)
 
 
+def test_point_times_run_on_the_ground_clock_of_learned_and_planned_routes(atlantic: World) -> None:
+    """The answers' ``point_time``: a learned step takes dt (its step_length on the ground), a blocked one dt too, and a
+    planner's polyline leg its geodesic length over the speed (by frame metres, a day from 10°S to 40°S was 45 min off)."""
+    frame = atlantic.flow.geo  # type: ignore[attr-defined]
+    dt = atlantic.vessel.step_length / atlantic.vessel.speed
+    (path,) = rollout(atlantic, Heading(3), frame.to_xy(np.array([[-45.0, 37.5]])))
+    times = atlantic.point_times(path.points, path.departure)
+    assert np.diff(times) == pytest.approx(np.full(len(times) - 1, dt), rel=1e-3)
+    assert times[0] == path.departure and times[-1] - times[0] == pytest.approx(path.time, rel=1e-4)
+    lonlat = np.column_stack([np.full(31, -30.0), np.linspace(20.0, 50.0, 31)])
+    lonlat[::3, 1] += 0.3  # uneven legs
+    points = frame.to_xy(lonlat)
+    length, _ = geodesic_legs(lonlat)
+    legs = np.diff(atlantic.point_times(points, 100.0))
+    assert legs == pytest.approx(length / atlantic.vessel.speed, rel=0.002)
+    frame_legs = np.hypot(*np.diff(points, axis=0).T) / atlantic.vessel.speed
+    assert np.abs(frame_legs - legs).max() > 0.2 * legs.max()  # frame metres are not the ground's here
+
+
 def test_goal_distance_is_ground_metres(atlantic: World) -> None:
     """The goal radius is one step on the ground: a step that ends 0.9 step from the goal arrives, 1.1 steps does not."""
     frame = atlantic.flow.geo  # type: ignore[attr-defined]

@@ -342,24 +342,39 @@ def polyline_effort(w, points, t0):  # type: ignore[no-untyped-def]
     return total
 
 
+@njit(cache=True, nogil=True, inline="always")
+def leg_seconds(w, x0, y0, x1, y1):  # type: ignore[no-untyped-def]
+    """Seconds of one step of a trace: ``dt`` for a blocked step (the vessel stayed put), else the
+    leg's ground length over the speed (a learned step's ``step_length`` ground metres take ``dt``)."""
+    speed = w.params[P_SPEED]
+    if x0 == x1 and y0 == y1:
+        return w.params[P_STEP] / speed
+    return ground_length(w, y0, y1, math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)) / speed
+
+
 @njit(cache=True, nogil=True)
 def step_efforts(w, points, t0):  # type: ignore[no-untyped-def]
     """Effort of each step of a trace (k, 2) leaving its first point at ``t0`` s: ``segment_effort``
     for a move, ``hold_effort`` for a blocked step (the vessel stayed put for one ``dt``), exactly
-    as ``env_step`` charged them; the clock advances by each leg's ground length over the speed."""
-    params = w.params
-    speed = params[P_SPEED]
-    dt = params[P_STEP] / speed
+    as ``env_step`` charged them; the clock runs as ``point_times`` says."""
     out = np.empty(max(points.shape[0] - 1, 0))
     now = t0
     for k in range(points.shape[0] - 1):
         x0, y0, x1, y1 = points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1]
-        if x0 == x1 and y0 == y1:
-            out[k] = hold_effort(w, x0, y0, now)
-            now += dt
-        else:
-            out[k] = segment_effort(w, x0, y0, x1, y1, now)
-            now += ground_length(w, y0, y1, math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)) / speed
+        out[k] = hold_effort(w, x0, y0, now) if x0 == x1 and y0 == y1 else segment_effort(w, x0, y0, x1, y1, now)
+        now += leg_seconds(w, x0, y0, x1, y1)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def point_times(w, points, t0):  # type: ignore[no-untyped-def]
+    """Field time (s) at each point of a trace (k, 2) leaving its first point at ``t0`` s."""
+    out = np.empty(points.shape[0])
+    now = t0
+    for k in range(points.shape[0]):
+        out[k] = now
+        if k + 1 < points.shape[0]:
+            now += leg_seconds(w, points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1])
     return out
 
 

@@ -213,6 +213,11 @@ class World:
         t0 = self.departure_or_default(departure)
         return np.asarray(k.step_efforts(self.arrays, np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2), t0))
 
+    def point_times(self, trace: FloatArray, departure: float | None = None) -> FloatArray:
+        """Field time (s) at each of a route's points (k, 2) m leaving at ``departure`` s: the clock ``step_efforts`` runs on."""
+        t0 = self.departure_or_default(departure)
+        return np.asarray(k.point_times(self.arrays, np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2), t0))
+
     def segment_blocked(self, a_xy: FloatArray, b_xy: FloatArray) -> bool:
         """Dense collision test of one segment (spacing no coarser than the raster)."""
         length = float(np.hypot(*(np.asarray(b_xy) - np.asarray(a_xy))))
