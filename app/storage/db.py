@@ -199,5 +199,8 @@ def end_transaction(session: Session, failed: bool) -> None:
         return
     if failed or session.new or session.dirty or session.deleted or session.info.get(WROTE):
         session.rollback()
-    else:
+        return
+    try:
         session.commit()
+    except sa_exc.SQLAlchemyError:  # a read on a connection that broke (the route answered already): nothing to keep
+        session.rollback()
