@@ -29,7 +29,7 @@ import httpx
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench_service import PG_ADMIN, start_server, stop  # beside this file: one server launcher for the benchmarks
+from bench_service import scratch_database, start_server, stop  # beside this file: one server launcher for the benchmarks
 
 from app.services.demo import EXP1
 from tests.unit.currents_files import write_currents
@@ -59,15 +59,11 @@ def exp1_field(client: httpx.Client) -> str:
 
 
 def run(backend: str, plans: int, uploads: int, tmp: Path) -> dict[str, Any]:
-    schema = f"abuse_{uuid.uuid4().hex[:8]}"
-    if backend == "sqlite":
-        url = f"sqlite:///{tmp / f'{schema}.db'}"
-    else:
-        import psycopg
+    with scratch_database(backend, tmp, "abuse") as url:
+        return measure(url, backend, plans, uploads, tmp)
 
-        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-            conn.execute(f"CREATE SCHEMA {schema}")
-        url = f"postgresql+psycopg://postgres@127.0.0.1:5432/test?options=-csearch_path%3D{schema}"
+
+def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path) -> dict[str, Any]:
     env = {"DATABASE_URL": url, "FLOWROUTE_EMBEDDED_WORKER": "false", "FLOWROUTE_DEMO_FIELD": "false", "FLOWROUTE_VIEWER": "false"}
     proc, base = start_server(env, tmp / f"{backend}.log")
     try:
@@ -125,11 +121,6 @@ def run(backend: str, plans: int, uploads: int, tmp: Path) -> dict[str, Any]:
         }
     finally:
         stop(proc)
-        if backend == "postgresql":
-            import psycopg
-
-            with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-                conn.execute(f"DROP SCHEMA IF EXISTS {schema} CASCADE")
 
 
 def main() -> int:

@@ -25,6 +25,8 @@ import sys
 import tempfile
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -105,18 +107,27 @@ def ms(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values) * 1000, q))
 
 
-def bench_backend(backend: str, seconds: float, tmp: Path) -> dict[str, float]:
-    schema = f"flowroute_bench_{uuid.uuid4().hex[:8]}"
+@contextmanager
+def scratch_database(backend: str, tmp: Path, prefix: str) -> Iterator[str]:
+    """The URL of a fresh database for one benchmark run: a SQLite file in ``tmp``, or a PostgreSQL schema dropped after."""
+    schema = f"{prefix}_{uuid.uuid4().hex[:8]}"
     if backend == "sqlite":
-        url = f"sqlite:///{tmp / 'bench.db'}"
-    else:
-        import psycopg
+        yield f"sqlite:///{tmp / f'{schema}.db'}"
+        return
+    import psycopg
 
-        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-            conn.execute(f"CREATE SCHEMA {schema}")
-        url = f"postgresql+psycopg://postgres@127.0.0.1:5432/test?options=-csearch_path%3D{schema}"
-    env = {"DATABASE_URL": url, "FLOWROUTE_DEMO_JOB": "false", "FLOWROUTE_POLL_SECONDS": "0.1"}
+    with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+        conn.execute(f"CREATE SCHEMA {schema}")
     try:
+        yield f"postgresql+psycopg://postgres@127.0.0.1:5432/test?options=-csearch_path%3D{schema}"
+    finally:
+        with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
+            conn.execute(f"DROP SCHEMA IF EXISTS {schema} CASCADE")
+
+
+def bench_backend(backend: str, seconds: float, tmp: Path) -> dict[str, float]:
+    with scratch_database(backend, tmp, "flowroute_bench") as url:
+        env = {"DATABASE_URL": url, "FLOWROUTE_DEMO_JOB": "false", "FLOWROUTE_POLL_SECONDS": "0.1"}
         proc, base = start_server(env, tmp / f"{backend}-train.log")
         with httpx.Client(base_url=base, timeout=120) as c:
             field = next(f for f in c.get("/v1/fields").json()["items"] if f["name"] == "paper-exp1")
@@ -153,12 +164,6 @@ def bench_backend(backend: str, seconds: float, tmp: Path) -> dict[str, float]:
             "submit_p50": ms(sub, 50),
             "submit_p99": ms(sub, 99),
         }
-    finally:
-        if backend == "postgresql":
-            import psycopg
-
-            with psycopg.connect(PG_ADMIN, autocommit=True) as conn:
-                conn.execute(f"DROP SCHEMA IF EXISTS {schema} CASCADE")
 
 
 def main() -> None:

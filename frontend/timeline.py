@@ -107,7 +107,8 @@ class TimeAxis:
 def point_times(path: Mapping[str, Any]) -> FloatArray:
     """Field seconds at each of a route's points: its departure plus the answer's ``point_time``, the
     service's own clock (a leg takes its ground length over the speed, a blocked step ``dt``)."""
-    return np.asarray(to_seconds(path["departure"]) + np.asarray(path["point_time"], dtype=np.float64), dtype=np.float64)
+    times: FloatArray = to_seconds(path["departure"]) + np.asarray(path["point_time"], dtype=np.float64)
+    return times
 
 
 def vessel_position(points: Sequence[Sequence[float]], times: FloatArray, t: float) -> tuple[float, float]:

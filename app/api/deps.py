@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import inspect
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Annotated, Any
 
 from fastapi import Depends, Request
@@ -39,37 +40,34 @@ class SessionRoute(APIRoute):
 def ending_transactions(endpoint: Callable[..., Any]) -> Callable[..., Any]:
     """``endpoint``, ending its sessions' transactions when it returns or raises (FastAPI reads the
     signature through ``__wrapped__``, so parameters and dependencies are the endpoint's own)."""
-
-    def end(kwargs: dict[str, Any], failed: bool) -> None:
-        for value in kwargs.values():
-            if isinstance(value, Session):
-                end_transaction(value, failed)
-
     if inspect.iscoroutinefunction(endpoint):
 
         @functools.wraps(endpoint)
         async def run_async(*args: Any, **kwargs: Any) -> Any:
-            try:
-                result = await endpoint(*args, **kwargs)
-            except BaseException:
-                end(kwargs, failed=True)
-                raise
-            end(kwargs, failed=False)
-            return result
+            with _ending_transactions(kwargs):
+                return await endpoint(*args, **kwargs)
 
         return run_async
 
     @functools.wraps(endpoint)
     def run(*args: Any, **kwargs: Any) -> Any:
-        try:
-            result = endpoint(*args, **kwargs)
-        except BaseException:
-            end(kwargs, failed=True)
-            raise
-        end(kwargs, failed=False)
-        return result
+        with _ending_transactions(kwargs):
+            return endpoint(*args, **kwargs)
 
     return run
+
+
+@contextmanager
+def _ending_transactions(kwargs: dict[str, Any]) -> Iterator[None]:
+    sessions = [value for value in kwargs.values() if isinstance(value, Session)]
+    try:
+        yield
+    except BaseException:
+        for session in sessions:
+            end_transaction(session, failed=True)
+        raise
+    for session in sessions:
+        end_transaction(session, failed=False)
 
 
 def get_app_settings(request: Request) -> Settings:
