@@ -31,7 +31,7 @@ class SessionRoute(APIRoute):
     that. On SQLite an open transaction, a read too, holds the process's write turn
     (app/storage/db.py), so in a burst that took every pool thread the answer waited for a thread
     while every thread waited for its turn: a deadlock until the 30 s timeouts (50 concurrent
-    submissions, half of them answered 503). So the transaction ends in the endpoint's own call."""
+    submissions in CI, about 30 of them answered 503). So the transaction ends in the endpoint's own call."""
 
     def __init__(self, path: str, endpoint: Callable[..., Any], **kwargs: Any) -> None:
         super().__init__(path, ending_transactions(endpoint), **kwargs)
