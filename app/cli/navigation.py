@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # numba, scipy and torch load only when a command runs, so --
 
 # The names of ``Algorithm``, ``Reward`` and ``RouteFormat`` (a unit test keeps them equal),
 # written out so that building the parser imports none of the compiled modules.
-ALGORITHMS = ("sarsa", "qlearning", "dqn", "dueling_dqn")
+ALGORITHMS = ("sarsa", "qlearning", "dqn", "dueling_dqn", "pqn")
 REWARDS = ("energy", "lan")
 ROUTE_FORMATS = ("json", "geojson", "gpx")
 
@@ -31,7 +31,7 @@ def _point_arg(text: str) -> tuple[float, float]:
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected two numbers A,B (LON,LAT or X,Y), got {text!r}") from None
     return x, y
 
 
@@ -63,14 +63,74 @@ class FileCheckpoint:
         tmp.replace(self.path)
 
 
-def _starts(scenario: Scenario, given: list[tuple[float, float]] | None) -> FloatArray:
+def _as_list(value: list[tuple[float, float]] | tuple[float, float] | None) -> list[tuple[float, float]] | None:
+    return [value] if isinstance(value, tuple) else value
+
+
+def _given_points(args: argparse.Namespace, name: str) -> tuple[list[tuple[float, float]], bool] | None:
+    """``--NAME`` (the field's own units) or ``--NAME-xy`` (frame metres) pairs, and whether they are metres."""
+    given, metres = (_as_list(getattr(args, key, None)) for key in (name, f"{name}_xy"))
+    if given and metres:
+        raise InvalidInput(name, f"give --{name} (lon,lat on a geographic field) or --{name}-xy (frame metres), not both")
+    if metres:
+        return metres, True
+    return (given, False) if given else None
+
+
+def _to_metres(scenario: Scenario, pairs: list[tuple[float, float]], metres: bool, name: str) -> FloatArray:
+    """The user's pairs as frame metres: on a geographic field ``--start``/``--goal`` are lon,lat degrees."""
     import numpy as np
 
-    starts = np.array(given, dtype=np.float64).reshape(-1, 2) if given else scenario.starts
-    if starts.shape[0] == 0:
-        raise InvalidInput("start", "the scenario has no starts; pass --start X,Y")
-    for i, s in enumerate(starts):
-        scenario.world.check_free("start" if given else f"scenario.starts[{i}]", s)
+    from app.domain.geo import field_frame, lonlat_to_xy
+
+    frame = field_frame(scenario.flow)
+    if metres or frame is None:
+        return np.array(pairs, dtype=np.float64).reshape(-1, 2)
+    return lonlat_to_xy(frame, [list(p) for p in pairs], name, many=True)
+
+
+def _check_free(scenario: Scenario, name: str, points: FloatArray) -> None:
+    """Each point inside the field and free; on a geographic field the error quotes it in lon/lat."""
+    from app.domain.geo import field_frame, in_lonlat
+
+    frame = field_frame(scenario.flow)
+    for i, p in enumerate(points):
+        try:
+            scenario.world.check_free(name if len(points) == 1 else f"{name}[{i}]", p)
+        except InvalidInput as exc:
+            raise in_lonlat(exc, frame, p) from None
+
+
+def _with_goal(scenario: Scenario, args: argparse.Namespace) -> Scenario:
+    """The scenario, its goal replaced by ``--goal`` / ``--goal-xy`` when given."""
+    from dataclasses import replace
+
+    from app.domain.geo import field_frame, in_lonlat
+
+    given = _given_points(args, "goal")
+    if given is None:
+        return scenario
+    goal = _to_metres(scenario, given[0], given[1], "goal")
+    moved = replace(scenario, goal=(float(goal[0, 0]), float(goal[0, 1])))
+    try:
+        moved.world  # noqa: B018 (builds the world, which checks the goal is inside and free)
+    except InvalidInput as exc:
+        raise (in_lonlat(exc, field_frame(scenario.flow), goal[0]) if exc.field == "goal" else exc) from None
+    return moved
+
+
+def _starts(scenario: Scenario, args: argparse.Namespace) -> FloatArray:
+    """``--start`` (lon,lat on geographic fields, metres on metric ones) or ``--start-xy`` (metres), else the scenario's."""
+    given = _given_points(args, "start")
+    if given is None:
+        starts = scenario.starts
+        if starts.shape[0] == 0:
+            raise InvalidInput("start", "the scenario has no starts; pass --start")
+        for i, s in enumerate(starts):
+            scenario.world.check_free(f"scenario.starts[{i}]", s)
+        return starts
+    starts = _to_metres(scenario, given[0], given[1], "start")
+    _check_free(scenario, "start", starts)
     return starts
 
 
@@ -135,10 +195,13 @@ def _routes(
 
 def _emit(paths: list[PathResult], fmt: str | None, scenario: Scenario, algorithm: str | None) -> None:
     """A table for people, or a ``--format`` document (lon/lat added on geographic fields)."""
+    from app.domain.data_span import data_span_public
     from app.domain.export import render_routes
     from app.domain.geo import with_lonlat
 
     if fmt is not None:
+        for p in paths:
+            p.extra.update(data_span_public(scenario.flow))
         print(render_routes(with_lonlat(paths, scenario.flow), fmt, algorithm)[0])
         return
     print(f"{'start':>16} {'reached':>7} {'steps':>5} {'effort':>9} {'time s':>8} {'dist m':>8} {'ratio':>6}")
@@ -209,7 +272,7 @@ def cmd_route(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
-    paths = _routes(scenario, policy, _starts(scenario, args.start), departure=_departure(scenario, args.departure))
+    paths = _routes(scenario, policy, _starts(scenario, args), departure=_departure(scenario, args.departure))
     _emit(paths, args.format, scenario, policy.meta.get("algorithm"))
     return 0
 
@@ -217,10 +280,10 @@ def cmd_route(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     from app.domain.experiments import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = _with_goal(load_scenario(args.scenario), args)
     from app.domain.algorithms.strategies import Strategy, plan_routes
 
-    paths = plan_routes(scenario.world, _starts(scenario, args.start), Strategy.parse(args.strategy), _departure(scenario, args.departure))
+    paths = plan_routes(scenario.world, _starts(scenario, args), Strategy.parse(args.strategy), _departure(scenario, args.departure))
     _emit(paths, args.format, scenario, "planner")
     return 0
 
@@ -232,7 +295,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     scenario = perturb_vortex(load_scenario(args.scenario), args.move_vortex, args.percent)
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
-    paths = _routes(scenario, policy, _starts(scenario, args.start), departure=_departure(scenario, args.departure))
+    paths = _routes(scenario, policy, _starts(scenario, args), departure=_departure(scenario, args.departure))
     _emit(paths, args.format, scenario, policy.meta.get("algorithm"))
     return 0
 
@@ -269,6 +332,25 @@ def _add_format(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", dest="format", action="store_const", const="json", help="alias of --format json")
 
 
+def _add_points(p: argparse.ArgumentParser, goal: bool) -> None:
+    """``--start`` / ``--start-xy`` (and for ``plan`` ``--goal`` / ``--goal-xy``): lon,lat on geographic fields."""
+    names = ("start", "goal") if goal else ("start",)
+    for name in names:
+        many = name == "start"
+        action = "append" if many else "store"
+        again = " (repeatable)" if many else ""
+        p.add_argument(
+            f"--{name}",
+            type=_point_arg,
+            action=action,
+            metavar="LON,LAT",
+            help=f"{name} in degrees on a geographic field, X,Y m on a metric one{again}",
+        )
+        p.add_argument(
+            f"--{name}-xy", dest=f"{name}_xy", type=_point_arg, action=action, metavar="X,Y", help=f"{name} in frame metres{again}"
+        )
+
+
 def register(sub: Any) -> None:
     algorithms = list(ALGORITHMS)
     rewards = list(REWARDS)
@@ -283,18 +365,18 @@ def register(sub: Any) -> None:
         help="default: 20,000 on analytic fields, more on large gridded ones, times time_bins for a tabular learner (see docs)",
     )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu", help="torch device for dqn / dueling_dqn (cpu, cuda, auto)")
+    p.add_argument("--device", default="cpu", help="torch device for dqn / dueling_dqn / pqn (cpu, cuda, auto)")
     p.add_argument(
         "--hyperparameters",
         metavar="JSON",
         help='overrides of the learner\'s defaults, e.g. \'{"grid_x": 70, "grid_y": 70}\' (tabular) or \'{"num_envs": 64}\' (dqn)',
     )
-    p.add_argument("--threads", type=int, help="torch threads for dqn / dueling_dqn (default: one per core)")
+    p.add_argument("--threads", type=int, help="torch threads for dqn / dueling_dqn / pqn (default: one per core)")
     p.add_argument(
         "--checkpoint",
         type=Path,
         metavar="FILE",
-        help="dqn / dueling_dqn: save the run here every checkpoint_every_s seconds and on SIGTERM; resume from it if it exists",
+        help="dqn / dueling_dqn / pqn: save the run here every checkpoint_every_s seconds and on SIGTERM; resume from it if it exists",
     )
     p.add_argument(
         "--departure-window",
@@ -311,7 +393,7 @@ def register(sub: Any) -> None:
         p = sub.add_parser(name, help=helptext)
         p.add_argument("policy", type=Path)
         p.add_argument("--scenario", type=Path, required=True)
-        p.add_argument("--start", type=_point_arg, action="append", help="X,Y (repeatable)")
+        _add_points(p, goal=False)
         p.add_argument(
             "--departure", help="ISO time (geographic fields) or seconds (metric); default the scenario's, else the field's first time"
         )
@@ -323,7 +405,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser("plan", help="full-knowledge minimum-effort routes")
     p.add_argument("scenario", type=Path)
-    p.add_argument("--start", type=_point_arg, action="append", help="X,Y (repeatable)")
+    _add_points(p, goal=True)
     p.add_argument(
         "--departure", help="ISO time (geographic fields) or seconds (metric); default the scenario's, else the field's first time"
     )

@@ -10,6 +10,7 @@ metres, and adds lon/lat back to routes. Every error is an ``InvalidInput`` nami
 from __future__ import annotations
 
 import math
+import re
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -107,6 +108,22 @@ def xy_to_lonlat(frame: GeoFrame, xy: FloatArray) -> FloatArray:
     lonlat = frame.to_lonlat(xy)
     lonlat[:, 0] = (lonlat[:, 0] + 180.0) % 360.0 - 180.0
     return lonlat
+
+
+def lonlat_text(frame: GeoFrame, point: Any) -> str:
+    """``(12.3456°E, 45.6789°N)``: a point (m) as a user of a geographic field wrote it."""
+    lon, lat = xy_to_lonlat(frame, np.asarray(point, dtype=np.float64).reshape(1, 2))[0]
+    return f"({abs(lon):.4f}°{'E' if lon >= 0 else 'W'}, {abs(lat):.4f}°{'N' if lat >= 0 else 'S'})"
+
+
+_POINT = re.compile(r"^\([^()]*\)")
+
+
+def in_lonlat(exc: InvalidInput, frame: GeoFrame | None, point: Any) -> InvalidInput:
+    """The error about ``point`` with its metres replaced by lon/lat on a geographic field."""
+    if frame is None or not _POINT.match(exc.reason):
+        return exc
+    return InvalidInput(exc.field, _POINT.sub(lonlat_text(frame, point), exc.reason, count=1))
 
 
 Named = tuple[str, Polygon]

@@ -13,7 +13,7 @@ from app.domain.errors import InvalidInput
 from app.domain.fields.base import FlowField, max_flow_speed
 from app.domain.fields.gridded import GriddedField
 from app.domain.fields.projection import GeoFrame
-from app.domain.geo import lonlat_to_xy, parse_obstacles
+from app.domain.geo import in_lonlat, lonlat_to_xy, parse_obstacles
 from app.domain.navigation.defaults import ProblemDefaults, problem_defaults
 from app.domain.navigation.world import World
 from app.services.cache import BuildOnceLRU
@@ -129,22 +129,6 @@ def resolve_problem(session: Session, field: FieldChoice, body: Any) -> Problem:
         return Problem(field, spec, world)
     except InvalidInput as exc:
         raise (in_lonlat(exc, geo, goal) if exc.field.startswith("goal") else exc) from None
-
-
-def lonlat_text(geo: GeoFrame, point: Any) -> str:
-    """``(12.3456°E, 45.6789°N)``: a point (m) as a user of a geographic field wrote it."""
-    lon, lat = geo.to_lonlat(np.asarray(point, dtype=np.float64).reshape(1, 2))[0]
-    return f"({abs(lon):.4f}°{'E' if lon >= 0 else 'W'}, {abs(lat):.4f}°{'N' if lat >= 0 else 'S'})"
-
-
-_POINT = re.compile(r"^\([^()]*\)")
-
-
-def in_lonlat(exc: InvalidInput, geo: GeoFrame | None, point: Any) -> InvalidInput:
-    """The error about ``point`` with its metres replaced by lon/lat on a geographic field."""
-    if geo is None or not _POINT.match(exc.reason):
-        return exc
-    return InvalidInput(exc.field, _POINT.sub(lonlat_text(geo, point), exc.reason, count=1))
 
 
 def check_starts(world: World, starts: Any, limit: int, where: str = "starts", geo: GeoFrame | None = None) -> None:
