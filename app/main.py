@@ -13,9 +13,9 @@ from fastapi import Depends, FastAPI
 from fastapi_offline import FastAPIOffline
 
 from app.api import errors
-from app.api.middleware import BodyGuard, BodySizeLimit
+from app.api.middleware import BodyGuard, BodySizeLimit, json_depth
 from app.api.routes import batches, fields, health, jobs
-from app.api.security import require_api_key
+from app.api.security import ApiKeyGate, require_api_key
 from app.services import heap
 from app.services.demo import ensure_demo
 from app.services.paths import RouteService
@@ -41,6 +41,7 @@ def create_app(settings: Settings | None = None, run_worker: bool | None = None)
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         heap.limit_arenas()  # before the threadpool's threads exist: they share few arenas and reuse freed memory
         anyio.to_thread.current_default_thread_limiter().total_tokens = settings.api_threads
+        json_depth(b"[]")  # compiles (or loads from numba's cache) the body scanner before the first request
         engine = make_engine(settings.database_url)
         upgrade(engine)
         sessions = make_session_factory(engine)
@@ -83,6 +84,7 @@ def create_app(settings: Settings | None = None, run_worker: bool | None = None)
     app.add_middleware(
         BodySizeLimit, max_body_bytes=settings.max_body_bytes, max_upload_bytes=settings.max_upload_bytes, multipart_paths=MULTIPART_PATHS
     )
+    app.add_middleware(ApiKeyGate, keys=settings.api_key_set)  # outermost: no body is read for a write without a key
     app.include_router(health.router)
     for router in (fields.router, jobs.router, batches.router):
         app.include_router(router, dependencies=[Depends(require_api_key)], responses=errors.ERROR_RESPONSES)

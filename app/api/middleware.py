@@ -5,10 +5,12 @@ over ``max_upload_bytes`` is answered 422 (in the validation shape, naming ``bod
 from __future__ import annotations
 
 import json
-import re
+from collections.abc import Mapping
 from typing import Any
 
+import anyio.to_thread
 import numpy as np
+from numba import njit
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 
@@ -27,7 +29,7 @@ class BodySizeLimit:
             return
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
         # The upload cap only where a route takes files: a multipart body elsewhere gets the JSON cap.
-        upload = headers.get("content-type", "").startswith("multipart/") and scope["path"].rstrip("/") in self.multipart_paths
+        upload = media_type(headers) == MULTIPART_TYPE and scope["path"].rstrip("/") in self.multipart_paths
         limit = self.max_upload_bytes if upload else self.max_body_bytes
         declared = headers.get("content-length", "")
         if declared.isdigit() and int(declared) > limit:
@@ -84,20 +86,55 @@ JSON_TYPES = ("application/json",)
 MULTIPART_TYPE = "multipart/form-data"
 MAX_JSON_DEPTH = 64
 """Deepest nesting of arrays and objects in a JSON body (a GeoJSON FeatureCollection needs 8)."""
-_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
+OFF_LOOP_BYTES = 64 * 1024
+"""A body at least this long is scanned in a worker thread: the event loop keeps answering (``/healthz``)."""
+
+
+@njit(cache=True, nogil=True)
+def _deepest(data: np.ndarray) -> int:  # pragma: no cover - compiled
+    depth = deepest = 0
+    inside = escaped = False
+    for byte in data:
+        if inside:
+            if escaped:
+                escaped = False
+            elif byte == 92:  # backslash: the next byte is escaped
+                escaped = True
+            elif byte == 34:  # the closing quote
+                inside = False
+        elif byte == 34:
+            inside = True
+        elif byte == 91 or byte == 123:  # [ {
+            depth += 1
+            deepest = max(deepest, depth)
+        elif byte == 93 or byte == 125:  # ] }
+            depth -= 1
+    return deepest
 
 
 def json_depth(body: bytes) -> int:
-    """Nesting depth of a JSON text, counted on the brackets outside strings (C-speed, no recursion)."""
-    bare = np.frombuffer(_STRING.sub(b'""', body), dtype=np.uint8)
-    if bare.size == 0:
-        return 0
-    step = np.isin(bare, OPENERS).astype(np.int64) - np.isin(bare, CLOSERS).astype(np.int64)
-    return int(np.cumsum(step).max(initial=0))
+    """Nesting depth of a JSON text, counted on the brackets outside strings.
+
+    One pass, constant memory, compiled without the GIL: linear in the body's length whatever it
+    holds (the regular expression it replaces was quadratic on a string of escaped quotes that
+    never closes: 38 s for 78 KB, issue 18).
+    """
+    return int(_deepest(np.frombuffer(body, dtype=np.uint8))) if body else 0
 
 
-OPENERS = np.frombuffer(b"[{", dtype=np.uint8)
-CLOSERS = np.frombuffer(b"]}", dtype=np.uint8)
+def body_refusal(body: bytes) -> list[dict[str, Any]] | None:
+    """The 422 detail for a JSON body with a NUL character or nested deeper than ``MAX_JSON_DEPTH``, else None."""
+    if b"\\u0000" in body or b"\x00" in body:  # no database stores NUL in text (PostgreSQL refuses it)
+        return [{"loc": ["body"], "msg": "the body contains a NUL character", "type": "nul_character"}]
+    depth = json_depth(body)
+    if depth > MAX_JSON_DEPTH:
+        return [{"loc": ["body"], "msg": f"the JSON is nested {depth} deep; at most {MAX_JSON_DEPTH}", "type": "too_deep"}]
+    return None
+
+
+def media_type(headers: Mapping[str, str]) -> str:
+    """The request's media type, lower case without parameters (RFC 9110: media types are case-insensitive)."""
+    return headers.get("content-type", "").split(";")[0].strip().lower()
 
 
 class BodyGuard:
@@ -125,7 +162,7 @@ class BodyGuard:
             await self.app(scope, receive, send)
             return
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
-        media = headers.get("content-type", "").split(";")[0].strip().lower()
+        media = media_type(headers)
         if media == MULTIPART_TYPE and scope["path"].rstrip("/") in self.multipart_paths:
             await self.app(scope, receive, send)
             return
@@ -145,12 +182,9 @@ class BodyGuard:
             if message["type"] != "http.request" or not message.get("more_body", False):
                 break
         body = b"".join(chunks)
-        if b"\\u0000" in body or b"\x00" in body:  # no database stores NUL in text (PostgreSQL refuses it)
-            await _answer(send, 422, [{"loc": ["body"], "msg": "the body contains a NUL character", "type": "nul_character"}])
-            return
-        depth = json_depth(body)
-        if depth > MAX_JSON_DEPTH:
-            await _answer(send, 422, [{"loc": ["body"], "msg": f"the JSON is nested {depth} deep; at most {MAX_JSON_DEPTH}", "type": "too_deep"}])
+        refusal = await anyio.to_thread.run_sync(body_refusal, body) if len(body) >= OFF_LOOP_BYTES else body_refusal(body)
+        if refusal is not None:
+            await _answer(send, 422, refusal)
             return
 
         async def replay() -> Message:

@@ -17,6 +17,7 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
 from app.api.errors import ServiceDown
 from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, route_document
+from app.api.middleware import MULTIPART_TYPE, media_type
 from app.domain.errors import InvalidInput
 from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.fields import FieldCreate, FieldPublic, GridOut, PlanRequest
@@ -139,7 +140,7 @@ async def create_field(request: Request, session: SessionDep, settings: Settings
     Imports and downloads run in the threadpool, never on the event loop.
     """
     work: Callable[[], tuple[FieldRecord, bool]]
-    if request.headers.get("content-type", "").startswith("multipart/form-data"):
+    if media_type(request.headers) == MULTIPART_TYPE:  # as BodyGuard decided: case-insensitive
         fields, data = await _upload_request(request, settings.max_upload_bytes)
         work = partial(gridded.create_upload_field, session, settings, fields, data)
     else:

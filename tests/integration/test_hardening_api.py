@@ -1,0 +1,124 @@
+"""Issue 18 (API part): an anonymous client cannot freeze the service with a slow-to-scan body,
+media types compare case-insensitively, learner sizes and coordinates are bounded at submission.
+
+One `flowroute serve` for the module (SQLite, API keys on, no embedded worker: none of these
+need training; what they test happens before the database), driven over HTTP. Each test is an
+attack from the issue and failed on the code before its fix.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.integration.conftest import FAST, Database, Server
+from tests.integration.real_fields import BOX, TIME, currents_file
+
+KEY = "hardening-key"
+HOSTILE = b'{"name": "' + b'\\"' * (64 * 1024)
+"""128 KB: a JSON string of escaped quotes that never closes (the old depth scan was quadratic on it: minutes)."""
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    tmp = tmp_path_factory.mktemp("hardening-api")
+    db = Database("sqlite", tmp)
+    env = {**FAST, "DATABASE_URL": db.url, "FLOWROUTE_EMBEDDED_WORKER": "false", "FLOWROUTE_DEMO_FIELD": "false", "FLOWROUTE_API_KEYS": KEY}
+    srv = Server(env, tmp / "server.log")
+    try:
+        yield srv
+    finally:
+        srv.terminate(timeout=10)
+        db.drop()
+
+
+@pytest.fixture
+def api(server: Server) -> Iterator[httpx.Client]:
+    with httpx.Client(base_url=server.url, timeout=30, headers={"X-API-Key": KEY}) as c:
+        yield c
+
+
+def loc(response: httpx.Response) -> list[Any]:
+    assert response.status_code == 422, response.text
+    return list(response.json()["detail"][0]["loc"])
+
+
+# -- critical: a slow-to-scan body ---------------------------------------------------------
+
+
+def test_a_hostile_body_is_refused_at_once_and_healthz_answers_meanwhile(server: Server) -> None:
+    """Anonymous: 401 from the headers, the body unread. With a key: scanned in linear time off the
+    event loop and refused as not JSON. /healthz answers throughout (it froze for minutes)."""
+    answers: dict[str, httpx.Response | Exception] = {}
+
+    def send(who: str, headers: dict[str, str]) -> None:
+        try:
+            answers[who] = httpx.post(
+                f"{server.url}/v1/fields", content=HOSTILE, headers={"content-type": "application/json", **headers}, timeout=5
+            )
+        except httpx.HTTPError as exc:
+            answers[who] = exc
+
+    senders = [threading.Thread(target=send, args=("anonymous", {})), threading.Thread(target=send, args=("keyed", {"X-API-Key": KEY}))]
+    for sender in senders:
+        sender.start()
+    with httpx.Client(base_url=server.url, timeout=2) as probe:
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            assert probe.get("/healthz").status_code == 200  # ReadTimeout while the loop is stuck in a scan
+            time.sleep(0.05)
+    for sender in senders:
+        sender.join(10)
+    anonymous, keyed = answers["anonymous"], answers["keyed"]
+    assert isinstance(anonymous, httpx.Response) and anonymous.status_code == 401, anonymous
+    assert "X-API-Key" in anonymous.json()["detail"]
+    assert isinstance(keyed, httpx.Response), keyed
+    assert loc(keyed) == ["body"] and "not valid JSON" in keyed.text
+
+
+def test_a_wrong_key_is_refused_before_the_body_is_read(server: Server) -> None:
+    """A chunked body that has not ended still gets its 403: the gate answers on the headers alone."""
+    with socket.create_connection(("127.0.0.1", server.port), timeout=3) as raw:
+        head = (
+            "POST /v1/jobs HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nX-API-Key: wrong\r\nTransfer-Encoding: chunked\r\n\r\n"
+        )
+        raw.sendall(head.encode() + b"1\r\n[\r\n")  # the body goes on; the answer must not wait for it
+        assert raw.recv(4096).startswith(b"HTTP/1.1 403 ")  # socket.timeout if the server waits for the body
+
+
+# -- media types, case-insensitive ---------------------------------------------------------
+
+
+def test_media_types_compare_case_insensitively(server: Server, api: httpx.Client, tmp_path: Path) -> None:
+    """JSON sent as MULTIPART/FORM-DATA created a field (a CSRF-able simple request) and, deeply nested,
+    was a 500; an upload sent as Multipart/Form-Data was parsed as JSON."""
+    before = api.get("/v1/fields").json()["count"]
+    body = {"source": "lamb", "name": f"csrf {time.time()}", "bounds": {"x_min": 0, "x_max": 10, "y_min": 0, "y_max": 10}, "vortices": []}
+    disguised = api.post("/v1/fields", content=json.dumps(body), headers={"content-type": "MULTIPART/FORM-DATA; boundary=x"})
+    assert loc(disguised) == ["body", "file"], disguised.text
+    deep = api.post("/v1/fields", content=b"[" * 5000 + b"]" * 5000, headers={"content-type": "MULTIPART/FORM-DATA; boundary=x"})
+    assert loc(deep) == ["body", "file"], deep.text
+    for path in ("/v1/jobs", "/v1/fields/x/plan"):
+        assert api.post(path, content=b"[" * 5000 + b"]" * 5000, headers={"content-type": "MULTIPART/FORM-DATA"}).status_code == 415
+    assert api.get("/v1/fields").json()["count"] == before  # nothing was created
+
+    shouted = api.post("/v1/fields", content=json.dumps(body), headers={"content-type": "Application/JSON"})
+    assert shouted.status_code == 201, shouted.text
+    nested = api.post("/v1/fields", content=b"[" * 5000 + b"]" * 5000, headers={"content-type": "APPLICATION/JSON"})
+    assert loc(nested) == ["body"] and "nested 5000 deep" in nested.text
+
+    data = currents_file(tmp_path / "case.nc", attrs={"title": f"case {time.time()}"}).read_bytes()
+    form = {"source": "netcdf", "bbox": ",".join(map(str, BOX)), "time": TIME}
+    request = httpx.Request("POST", f"{server.url}/v1/fields", files={"file": ("c.nc", data, "application/x-netcdf")}, data=form)
+    content_type = request.headers["content-type"].replace("multipart/form-data", "Multipart/Form-Data")
+    uploaded = api.post("/v1/fields", content=request.read(), headers={"content-type": content_type})
+    assert uploaded.status_code == 201, uploaded.text
+    assert uploaded.json()["source"] == "netcdf"
