@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from app.domain.data_span import check_in_data
 from app.domain.errors import InvalidInput
 from app.domain.fields.base import Bounds, FloatArray, FlowField
 from app.domain.fields.lamb import LambField, Vortex
@@ -57,15 +58,18 @@ def _point(value: Any, field: str) -> tuple[float, float]:
     return _number(value[0], field), _number(value[1], field)
 
 
-def parse_departure(value: Any, flow: FlowField, field: str = "departure") -> float:
-    """A departure: an ISO time on geographic fields (-> UNIX s), seconds on metric ones."""
+def parse_departure(value: Any, flow: FlowField, field: str = "departure", in_data: bool = True) -> float:
+    """A departure: an ISO time on geographic fields (-> UNIX s), seconds on metric ones; with ``in_data``
+    refused outside the data's span (``data_span``: what an answer may stand on)."""
     if getattr(flow, "geo", None) is not None:
         if not isinstance(value, str):
             raise InvalidInput(field, "must be an ISO-8601 time on a geographic field, e.g. 2024-01-02T00:00:00Z")
         from app.domain.fields.netcdf import parse_time, unix_seconds
 
-        return unix_seconds(parse_time(value, field))
-    return _number(value, field)
+        t = unix_seconds(parse_time(value, field))
+    else:
+        t = _number(value, field)
+    return check_in_data(t, flow, field) if in_data else t
 
 
 def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:

@@ -24,6 +24,8 @@ UNITS: dict[str, str] = {
     "departure": "ISO-8601 (geographic fields) or s (metric fields)",
     "arrival": "ISO-8601 (geographic fields) or s (metric fields)",
     "beyond_data_s": "s",
+    "data_start": "ISO-8601 (geographic fields) or s (metric fields)",
+    "data_end": "ISO-8601 (geographic fields) or s (metric fields)",
     "duration": "ISO-8601 duration",
     "distance": "m",
     "distance_km": "km",
@@ -80,6 +82,8 @@ class PathPublic(BaseModel):
     departure: str | float = Field(description="When the route leaves: ISO-8601 on geographic fields, s on metric ones.")
     arrival: str | float = Field(description="When it ends (departure + time): ISO-8601 on geographic fields, s on metric ones.")
     beyond_data_s: float = Field(description="s of the voyage past the field's last snapshot (the flow is held at the last one there).")
+    data_start: str | float | None = Field(default=None, description="Gridded fields with several times: the data's first time (ISO-8601; s on metric ones).")
+    data_end: str | float | None = Field(default=None, description="Gridded fields with several times: the data's last time; departures outside data_start..data_end are refused.")
     duration: str = Field(description="time as an ISO-8601 duration, e.g. PT2M30S.")
     distance: float = Field(description="m sailed (blocked steps excluded).")
     distance_km: float | None = Field(default=None, description="Geographic fields: distance in km.")

@@ -193,12 +193,12 @@ def grid_time(flow: FlowField, raw: str | None) -> float | None:
     if raw is None:
         return None
     if geo_frame(flow) is not None:
-        return parse_departure(raw, flow, "time")
+        return parse_departure(raw, flow, "time", in_data=False)  # held at the nearest snapshot outside the data
     try:
         seconds = float(raw)
     except ValueError:
         raise InvalidInput("time", f"must be a number of seconds on a metric field, got {raw!r}") from None
-    return parse_departure(seconds, flow, "time")  # refuses nan and inf
+    return parse_departure(seconds, flow, "time", in_data=False)  # refuses nan and inf
 
 
 def sample_grid(session: Session, record: FieldRecord, nx: int | None, ny: int | None, time: str | None = None) -> dict[str, Any]:

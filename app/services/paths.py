@@ -18,6 +18,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.domain.algorithms.planner import Planner
 from app.domain.algorithms.policy import AnyPolicy, policy_from_bytes
 from app.domain.algorithms.strategies import Strategy, plan_routes, scored_plan
+from app.domain.data_span import data_span_public
 from app.domain.errors import InvalidInput
 from app.domain.experiments import Scenario, attach_effort_ratios, parse_departure, perturb_vortex
 from app.domain.fields.lamb import LambField
@@ -116,6 +117,7 @@ def route_public(path: PathResult, world: World, geo: GeoFrame | None, planned: 
     end = points[-1] if len(points) else np.asarray(path.start, dtype=np.float64)
     to_goal = float(world.ground_lengths(np.vstack([end, np.asarray(world.goal, dtype=np.float64)]))[0])
     out["distance_to_goal"] = round(to_goal, 6)
+    out.update(data_span_public(world.flow))
     if path.reached:
         out["reason"] = None
     else:  # effort_ratio is None already (attach_effort_ratios)

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 from app.domain.algorithms.dqn_config import DQNConfig
 from app.domain.algorithms.progress import ProgressCallback, TrainResult
 from app.domain.algorithms.tabular import TabularConfig, train_tabular
-from app.domain.algorithms.timed import check_window
+from app.domain.data_span import check_window_in_data
 from app.domain.errors import Choice, InvalidInput
 from app.domain.navigation.defaults import tabular_episodes
 from app.domain.navigation.rewards import Reward
@@ -78,9 +78,10 @@ def train(
     if episodes < 1:
         raise InvalidInput("episodes", "must be at least 1")
     config = make_config(algorithm, hyperparameters)
+    window = check_window_in_data(departure_window, world.flow)  # an absurd window trained on a frozen or empty field
     if isinstance(config, TabularConfig):
-        return train_tabular(world, reward, episodes, seed, algorithm is Algorithm.SARSA, config, callback, check_window(departure_window))
+        return train_tabular(world, reward, episodes, seed, algorithm is Algorithm.SARSA, config, callback, window)
     from app.domain.algorithms.dqn import train_dqn
 
     dueling = algorithm is Algorithm.DUELING_DQN
-    return train_dqn(world, reward, episodes, seed, dueling, config, callback, device, checkpoint, check_window(departure_window))
+    return train_dqn(world, reward, episodes, seed, dueling, config, callback, device, checkpoint, window)
