@@ -56,7 +56,15 @@ from app.domain.cmems_errors import (
 )
 from app.domain.errors import FlowRouteError, InvalidInput
 from app.domain.fields.hdf5 import hdf5_access
-from app.domain.fields.netcdf import DEFAULT_MAX_CELLS, FIELD_CAP_HINT, ImportedField, from_dataset, open_current_file, parse_time
+from app.domain.fields.netcdf import (
+    DEFAULT_MAX_CELLS,
+    FIELD_CAP_HINT,
+    WINDOW_NODE_STEPS_PER_CELL,
+    ImportedField,
+    from_dataset,
+    open_current_file,
+    parse_time,
+)
 from app.domain.geo import BBox, parse_bbox
 
 DEFAULT_DATASET = "cmems_mod_glo_phy_anfc_0.083deg_PT1H-m"
@@ -69,9 +77,6 @@ SURFACE_DEPTH = 0.49402499198913574
 DEFAULT_DEADLINE_S = 120.0
 CACHE_SCHEMA = 1
 """Bump when the cached file layout changes, so old files are not served as hits."""
-WINDOW_NODE_STEPS_PER_CELL = 16
-"""A window may hold at most this many times ``max_cells`` grid values (nodes x time steps): 16
-snapshots of the largest box, 540 hourly steps (22 days) of a 10 x 5 degree one."""
 _ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
 _CREDIT = "E.U. Copernicus Marine Service Information (CMEMS)"
 

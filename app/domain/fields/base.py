@@ -90,8 +90,13 @@ def max_flow_speed(field: FlowField, resolution: float | None = None) -> float:
     """``V_fm``: the largest flow speed over the workspace, sampled on a fine grid at every snapshot time.
 
     The default resolution is 1/400 of the shorter side (0.25 m on the paper's 120 x 100 m),
-    fine enough that a Lamb vortex core (delta of a few meters) is resolved.
+    fine enough that a Lamb vortex core (delta of a few meters) is resolved. A gridded field answers
+    exactly and at once from its nodes (``max_speed``): sampling each of 10,000 snapshots in Python
+    held an upload's thread for minutes.
     """
+    exact = getattr(field, "max_speed", None)
+    if callable(exact) and resolution is None:
+        return float(exact())
     b = field.bounds
     step = resolution if resolution is not None else b.shorter_side / 400.0
     xs = np.arange(b.x_min, b.x_max + step / 2, step)

@@ -12,6 +12,9 @@ from app.domain.errors import InvalidInput
 from app.domain.fields.base import Bounds, FloatArray
 from app.domain.fields.projection import GeoFrame
 
+Velocities = NDArray[np.float32] | NDArray[np.float64]
+"""u or v snapshots: float32 as imported (the files' own precision), float64 otherwise."""
+
 
 def _regular_axis(name: str, axis: FloatArray) -> float:
     """The spacing of a strictly increasing, evenly spaced axis (raises otherwise)."""
@@ -30,7 +33,7 @@ def _regular_axis(name: str, axis: FloatArray) -> float:
 
 @dataclass(frozen=True)
 class GriddedField:
-    """u/v (T, ny, nx) m/s on nodes ``x`` (nx,) m and ``y`` (ny,) m at ``times`` (T,) s; NaN = land.
+    """u/v (T, ny, nx) m/s (float32 or float64) on nodes ``x`` (nx,) m and ``y`` (ny,) m at ``times`` (T,) s; NaN = land.
 
     Between nodes the velocity is bilinear, with land nodes counting as still water (a
     no-flow coast); a position is land when its nearest node is NaN in any snapshot. In time
@@ -43,8 +46,8 @@ class GriddedField:
 
     x: FloatArray
     y: FloatArray
-    u: FloatArray
-    v: FloatArray
+    u: Velocities
+    v: Velocities
     geo: GeoFrame | None = None
     times: FloatArray | None = None
     resolution: tuple[float, float] | None = None
@@ -53,8 +56,10 @@ class GriddedField:
     def __post_init__(self) -> None:
         x = np.asarray(self.x, dtype=np.float64)
         y = np.asarray(self.y, dtype=np.float64)
-        u = np.asarray(self.u, dtype=np.float64)
-        v = np.asarray(self.v, dtype=np.float64)
+        # float32 data (what imports give: the files' own precision) stays float32, half the memory of a long window.
+        dtype = np.float32 if np.asarray(self.u).dtype == np.float32 and np.asarray(self.v).dtype == np.float32 else np.float64
+        u = np.asarray(self.u, dtype=dtype)
+        v = np.asarray(self.v, dtype=dtype)
         _regular_axis("x", x)
         _regular_axis("y", y)
         if u.ndim == 2:
@@ -107,6 +112,11 @@ class GriddedField:
     def land_mask(self) -> NDArray[np.bool_]:
         """(ny, nx) True where a node has no data."""
         return np.isnan(self.u[0])
+
+    def max_speed(self) -> float:
+        """The largest flow speed anywhere at any time: the largest at a water node of a snapshot, exactly
+        (a bilinear, time-linear interpolant's speed is a convex function along every axis, so its maximum is at a node)."""
+        return float(np.nanmax(np.hypot(self.u, self.v)))
 
     @property
     def water_uv(self) -> FloatArray:

@@ -38,6 +38,16 @@ MAX_AXIS_NODES = 100_000
 """Largest declared length of any axis of the velocity variables (1/100 degree round the globe is
 36,000), checked from the header before any coordinate or data is read."""
 
+WINDOW_NODE_STEPS_PER_CELL = 16
+"""A window may hold at most this many times ``max_cells`` grid values (native nodes x time steps),
+checked before any value is read: 16 snapshots of the largest box, 540 hourly steps (22 days) of
+a 10 x 5 degree box at 1/12 degree. Nodes alone are capped by ``max_cells``; their product with
+the steps was not, and a 3 MB compressed upload decoded to gigabytes."""
+
+BLOCK_VALUES = 1_000_000
+"""Values (time steps x nodes) read, decoded and regridded at a time: the import's transient
+buffers stay a few tens of MB whatever the window's length."""
+
 ROW_SLACK = 1.05
 """Rows of a geographic grid may lie up to 5 % farther apart on the ground than the data's (so a small box keeps its native rows)."""
 
@@ -216,39 +226,48 @@ def _select_time(
     da: xr.DataArray, tname: str | None, time: datetime | None, tolerance: timedelta | None, time_end: datetime | None = None
 ) -> tuple[xr.DataArray, list[datetime]]:
     """The nearest time step, or with ``time_end`` every step in [time, time_end] (the time
-    axis kept first); refuse a time outside the file's steps by more than ``tolerance``."""
+    axis kept first); refuse a time outside the file's steps by more than ``tolerance``.
+
+    Vectorised over the time axis (a file may declare up to ``MAX_AXIS_NODES`` steps), and lazy:
+    only the time coordinate is read here; a window is a slice of the variable where the
+    file's times are in order, so the later read fetches those steps alone."""
     if tname is None or tname not in da.coords:
         return da, []
     times = np.atleast_1d(da[tname].values)
     if not np.issubdtype(times.dtype, np.datetime64):
         raise InvalidInput("file", f"its time coordinate {tname!r} could not be decoded as dates")
-    stamps = [datetime.fromisoformat(str(np.datetime_as_string(t, unit="s"))) for t in times]
+    times = times.astype("datetime64[s]")
+    if np.isnat(times).any() or times.min() < np.datetime64("0001-01-01") or times.max() > np.datetime64("9999-12-31"):
+        raise InvalidInput("file", f"its time coordinate {tname!r} has missing or out-of-range dates")
+    first, last = _iso(times.min().item()), _iso(times.max().item())
     if time_end is not None:
         if time is None:
             raise InvalidInput("time", "a window needs its start time")
         if time_end < time:
             raise InvalidInput("time_end", f"{_iso(time_end)} is before the window's start {_iso(time)}")
-        inside = [i for i, s in enumerate(stamps) if time <= s <= time_end]
-        if not inside:
-            raise InvalidInput("time", f"no time step in {_iso(time)} .. {_iso(time_end)}; the data's times are {_iso(min(stamps))} .. {_iso(max(stamps))}")
-        inside.sort(key=lambda i: stamps[i])
+        inside = np.flatnonzero((times >= np.datetime64(time, "s")) & (times <= np.datetime64(time_end, "s")))
+        if inside.size == 0:
+            raise InvalidInput("time", f"no time step in {_iso(time)} .. {_iso(time_end)}; the data's times are {first} .. {last}")
+        inside = inside[np.argsort(times[inside], kind="stable")]
         if tname in da.dims:
-            da = da.isel({tname: inside}).transpose(tname, ...)
-        return da, [stamps[i] for i in inside]
+            contiguous = bool(np.all(np.diff(inside) == 1))
+            da = da.isel({tname: slice(int(inside[0]), int(inside[-1]) + 1) if contiguous else inside}).transpose(tname, ...)
+        return da, list(times[inside].tolist())
     if time is None:
-        if len(stamps) > 1:
-            raise InvalidInput("time", f"the file has {len(stamps)} time steps ({_iso(min(stamps))} .. {_iso(max(stamps))}); choose one")
+        if times.size > 1:
+            raise InvalidInput("time", f"the file has {times.size} time steps ({first} .. {last}); choose one")
         index = 0
     else:
-        index = int(np.argmin([abs((s - time).total_seconds()) for s in stamps]))
+        offsets = np.abs((times - np.datetime64(time, "s")).astype(np.int64))
+        index = int(np.argmin(offsets))
         if tolerance is None:
-            steps = np.diff(sorted(stamps))
-            tolerance = timedelta(seconds=float(np.median([s.total_seconds() for s in steps]))) if len(steps) else timedelta(days=1)
-        if abs(stamps[index] - time) > tolerance:
-            raise InvalidInput("time", f"{_iso(time)} is outside the data's times {_iso(min(stamps))} .. {_iso(max(stamps))}")
+            steps = np.diff(np.sort(times)).astype(np.int64)
+            tolerance = timedelta(seconds=float(np.median(steps))) if steps.size else timedelta(days=1)
+        if offsets[index] > tolerance.total_seconds():
+            raise InvalidInput("time", f"{_iso(time)} is outside the data's times {first} .. {last}")
     if tname in da.dims:
         da = da.isel({tname: index})
-    return da, [stamps[index]]
+    return da, [times[index].item()]
 
 
 def _select_depth(da: xr.DataArray, ds: xr.Dataset, depth: float | None) -> tuple[xr.DataArray, float | None]:
@@ -286,6 +305,32 @@ def _resample(native: FloatArray, target: FloatArray) -> tuple[np.ndarray, Float
     f = np.interp(target, native, np.arange(native.size, dtype=np.float64))
     i0 = np.minimum(np.floor(f).astype(np.int64), native.size - 2)
     return i0, f - i0, np.rint(f).astype(np.int64)
+
+
+def _check_window_size(steps: list[datetime], nodes: int, max_cells: int) -> None:
+    """Refuse a window whose values (native nodes x time steps) exceed the cap, from the coordinates alone."""
+    limit = WINDOW_NODE_STEPS_PER_CELL * max_cells
+    if len(steps) > 1 and nodes * len(steps) > limit:
+        raise InvalidInput(
+            "time_end",
+            f"the window {_iso(steps[0])} .. {_iso(steps[-1])} holds {len(steps)} time steps, {nodes * len(steps):,} values over this box, "
+            f"over the limit of {limit:,} ({WINDOW_NODE_STEPS_PER_CELL} x the cap on grid nodes); shorten time_start .. time_end, or {FIELD_CAP_HINT}",
+        )
+
+
+def _read(da: xr.DataArray, tname: str | None) -> np.ndarray:
+    """The (already cut) variable's values as float32, in blocks of time steps (a packed or float64 file
+    never decodes the whole window to float64); undeclared fill values become NaN."""
+    out = np.empty(da.shape, dtype=np.float32)
+    with np.errstate(invalid="ignore", over="ignore"):  # float64 beyond float32's range -> inf -> NaN below
+        if tname is None or da.ndim != 3:
+            out[...] = da.values
+        else:
+            block = max(1, BLOCK_VALUES // max(1, out[0].size))
+            for a in range(0, out.shape[0], block):
+                out[a : a + block] = da.isel({tname: slice(a, a + block)}).values
+        np.putmask(out, ~(np.abs(out) <= MAX_ABS_SPEED), np.nan)
+    return out
 
 
 def regrid(
@@ -330,21 +375,26 @@ def regrid(
     u = u if u.ndim == 3 else u[None]
     v = v if v.ndim == 3 else v[None]
     water = ~np.asarray((np.isnan(u) | np.isnan(v)).any(axis=0), dtype=bool)  # land in any snapshot is land
-    uw, vw = np.where(water, u, 0.0), np.where(water, v, 0.0)
     weight_sum = np.zeros((ny, nx))
-    u_out = np.zeros((u.shape[0], ny, nx))
-    v_out = np.zeros((u.shape[0], ny, nx))
+    taps = []
     for dj, wy in ((0, 1 - ty), (1, ty)):
         for di, wx in ((0, 1 - tx), (1, tx)):
             jj, ii = np.ix_(j0 + dj, i0 + di)
             w = np.outer(wy, wx) * water[jj, ii]
             weight_sum += w
-            u_out += w * uw[:, jj, ii]
-            v_out += w * vw[:, jj, ii]
+            taps.append((jj, ii, w))
     land = ~water[np.ix_(jnear, inear)] | (weight_sum <= 0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u_out = np.where(land, np.nan, u_out / weight_sum)
-        v_out = np.where(land, np.nan, v_out / weight_sum)
+    # float32 out (the data's own precision), block by block of time steps: no (T, ny, nx) float64 buffers.
+    u_out = np.empty((u.shape[0], ny, nx), dtype=np.float32)
+    v_out = np.empty_like(u_out)
+    block = max(1, BLOCK_VALUES // (ny * nx))
+    for a in range(0, u.shape[0], block):
+        for src, dst in ((u, u_out), (v, v_out)):
+            acc = np.zeros((min(block, u.shape[0] - a), ny, nx))
+            for jj, ii, w in taps:
+                acc += w * np.nan_to_num(src[a : a + block][:, jj, ii], nan=0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                dst[a : a + block] = np.where(land, np.nan, acc / weight_sum)
     if land.all():
         raise InvalidInput("bbox", f"the region {bbox.to_list()} is all land (no water nodes)")
     return GriddedField(x, y, u_out, v_out, geo=frame, times=times, resolution=resolution)
@@ -392,15 +442,14 @@ def from_dataset(
     if lon.size * lat.size > max_cells:
         raise InvalidInput("bbox", f"the region has {lat.size} x {lon.size} grid nodes, over the limit of {max_cells}; {FIELD_CAP_HINT}")
     window = until is not None and tname is not None and tname in u_da.dims
+    _check_window_size(t_used if window else [], lon.size * lat.size, max_cells)
     slices = []
     for da in (u_da, v_da):
         extra = [d for d in da.dims if d not in (lon_name, lat_name) and not (window and d == tname)]
         if any(da.sizes[d] != 1 for d in extra):
             raise InvalidInput("file", f"{da.name} has unexpected dimensions {extra}; expected (time, depth, latitude, longitude)")
         da = da.isel(cut).isel({d: 0 for d in extra})
-        order = (tname, lat_name, lon_name) if window else (lat_name, lon_name)
-        values = np.asarray(da.transpose(*order).values, dtype=np.float64)
-        slices.append(np.where(np.abs(values) > MAX_ABS_SPEED, np.nan, values))
+        slices.append(_read(da.transpose(*((tname, lat_name, lon_name) if window else (lat_name, lon_name))), tname if window else None))
     u, v = slices
     times = np.array([unix_seconds(t) for t in t_used]) if t_used else None
     flow = regrid(lon, lat, u, v, box, times, max_cells)
@@ -458,7 +507,7 @@ def scenario_field(spec: dict[str, Any], base_dir: Path) -> GriddedField:
     step in that window). ``FILE`` is relative to the scenario file; errors name
     ``scenario.field.<key>``.
     """
-    names = {"file": "netcdf"}
+    names = {"file": "netcdf", "time_end": "time"}
     raw_path = spec.get("netcdf")
     if not isinstance(raw_path, str) or not raw_path:
         raise InvalidInput("scenario.field.netcdf", "must be the path of a NetCDF file (relative to the scenario)")
