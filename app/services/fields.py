@@ -97,22 +97,24 @@ def store_field(
     if existing is not None:
         return existing, False
     starts = request.get("starts")
-    if data_blob_id is None and prepared.data is not None:
-        data_blob_id = put_blob(session, "field", prepared.data)
-    record = FieldRecord(
-        id=uuid.uuid4().hex,
-        spec_hash=prepared.spec_hash,
-        name=str(request.get("name") or f"{prepared.source}-{prepared.spec_hash[:8]}"),
-        source=prepared.source,
-        spec={**prepared.spec, "times": field_times(flow), **({"starts": [list(map(float, s)) for s in starts]} if starts else {})},
-        bounds=flow.bounds.to_dict(),
-        grid_shape=list(shape),
-        v_fm=v_fm,
-        geo=None if geo is None else {"lon0": geo.lon0, "lat0": geo.lat0},
-        data_blob_id=data_blob_id,
-    )
+    spec = {**prepared.spec, "times": field_times(flow), **({"starts": [list(map(float, s)) for s in starts]} if starts else {})}
     try:
+        # The blob and its field in one savepoint: when another request stored the same spec between our
+        # lookup and insert, both go (the blob, flushed before it, outlived the failed insert as an orphan).
         with session.begin_nested():
+            blob_id = put_blob(session, "field", prepared.data) if data_blob_id is None and prepared.data is not None else data_blob_id
+            record = FieldRecord(
+                id=uuid.uuid4().hex,
+                spec_hash=prepared.spec_hash,
+                name=str(request.get("name") or f"{prepared.source}-{prepared.spec_hash[:8]}"),
+                source=prepared.source,
+                spec=spec,
+                bounds=flow.bounds.to_dict(),
+                grid_shape=list(shape),
+                v_fm=v_fm,
+                geo=None if geo is None else {"lon0": geo.lon0, "lat0": geo.lat0},
+                data_blob_id=blob_id,
+            )
             session.add(record)
     except IntegrityError:
         # Another request stored the same spec between our lookup and insert.
