@@ -48,7 +48,9 @@ def lattice_offsets(reach: int = 3) -> np.ndarray:
 
 @njit(cache=True, nogil=True, inline="always")
 def _edge_effort(arrays, t, x0, y0, x1, y1):  # type: ignore[no-untyped-def]
-    return k.segment_effort(arrays, x0, y0, x1, y1, t)
+    """The edge's least effort among the vessel's feasible speeds; inf when none is within the through-water limit."""
+    e, i = k.cheapest_leg(arrays, x0, y0, x1, y1, t)
+    return e if i >= 0 else np.inf
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -147,7 +149,7 @@ def _cost_to_goal(arrays, t, x0, y0, h, nx, ny, offsets, free, clear, goal_cost,
             if not clear[w] and _edge_blocked(arrays, wx, wy, ux, uy, coll_spacing):
                 continue
             c = d + _edge_effort(arrays, t, wx, wy, ux, uy)
-            if c < dist[w]:
+            if c < dist[w]:  # an infeasible edge costs inf and never is
                 dist[w] = c
                 nxt[w] = u
                 if pos[w] == -1:
@@ -260,6 +262,26 @@ def _lattice_cell(width: float, height: float, step: float, config: PlannerConfi
     return finest_within(config.max_nodes, quarter, max(width, height))
 
 
+def leg_speeds(world: World, points: FloatArray, t: float) -> FloatArray | None:
+    """The speed the static search chose on each leg of its route (the cheapest feasible one, costed on the
+    flow at ``t``); None for a vessel with one speed (every leg at ``speed``)."""
+    if len(world.vessel.speed_set) == 1:
+        return None
+    a = world.arrays
+    speeds = world.vessel.speed_set
+    out = np.empty(len(points) - 1)
+    for i in range(len(points) - 1):
+        _, s = k.cheapest_leg(a, points[i, 0], points[i, 1], points[i + 1, 0], points[i + 1, 1], t)
+        out[i] = speeds[max(int(s), 0)]
+    return out
+
+
+def limit_reason(world: World) -> str | None:
+    """The through-water limit in words, for an answer with no route: ``no route within max_through_water 0.5 m/s``."""
+    limit = world.vessel.max_through_water
+    return None if limit is None else f"no route within max_through_water {limit:g} m/s"
+
+
 class Planner:
     """Minimum-effort routes in a fully known world; build once, query many starts."""
 
@@ -308,7 +330,8 @@ class Planner:
         goal_cost = np.full(len(nodes), np.inf)
         for n in np.flatnonzero(free & (np.hypot(*(nodes - goal).T) <= 2 * self.cell)):
             if not w.segment_blocked(nodes[n], goal):
-                goal_cost[n] = w.polyline_effort(np.vstack([nodes[n], goal]))
+                effort, speed = k.cheapest_leg(a, nodes[n, 0], nodes[n, 1], goal[0], goal[1], w.start_time)
+                goal_cost[n] = effort if speed >= 0 else np.inf
         clear = self._clear(nodes)
         del nodes
         dist, nxt = _cost_to_goal(
@@ -348,22 +371,30 @@ class Planner:
             float(start[0]), float(start[1]), w.collision_spacing,
         )  # fmt: skip
         if len(chain) == 0:
-            return PathResult((float(start[0]), float(start[1])), False, 0, 0.0, 0.0, 0.0, start[None].copy(), None, self._extra())
+            extra = self._extra()
+            reason = limit_reason(w)
+            if reason is not None:
+                extra["reason"] = reason
+            return PathResult((float(start[0]), float(start[1])), False, 0, 0.0, 0.0, 0.0, start[None].copy(), None, extra)
         nodes = np.column_stack([b.x_min + (chain % self.nx) * self.cell, b.y_min + (chain // self.nx) * self.cell])
         points = np.vstack([start, nodes, goal])
         seg = w.ground_lengths(points)
         points = points[np.concatenate([[True], seg > 0])]
+        seg = seg[seg > 0]
         distance = float(seg.sum())
+        speeds = leg_speeds(w, points, w.start_time)
         return PathResult(
             start=(float(start[0]), float(start[1])),
             reached=True,
             steps=len(points) - 1,
             effort=float(effort),
-            time=distance / w.vessel.speed,
+            time=distance / w.vessel.speed if speeds is None else float((seg / speeds).sum()),
             distance=distance,
             points=points,
             effort_ratio=1.0,
             extra=self._extra(),
+            leg_speeds=speeds,
+            max_through_water_speed=w.route_need(points, w.start_time, speeds),
         )
 
     def _extra(self) -> dict[str, object]:

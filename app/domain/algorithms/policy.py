@@ -65,22 +65,25 @@ def network_input(bounds: Bounds, positions: FloatArray, times: FloatArray | Non
 
 
 @njit(cache=True, nogil=True)
-def _greedy_tabular(w, q, nxc, nyc, clock, t0, starts, points, steps, effort, moved, reached):  # type: ignore[no-untyped-def]
-    """Greedy rollouts over a flat Q-table (nt * nyc * nxc, 16) from departure ``t0`` s; ties go to the lowest heading, like argmax."""
+def _greedy_tabular(w, q, nxc, nyc, clock, t0, starts, points, steps, effort, moved, reached, speeds):  # type: ignore[no-untyped-def]
+    """Greedy rollouts over a flat Q-table (nt * nyc * nxc, n_actions) from departure ``t0`` s; ties go to the lowest action, like argmax."""
     params = w.params
-    dt = params[k.P_STEP] / params[k.P_SPEED]
     for n in range(starts.shape[0]):
         x = starts[n, 0]
         y = starts[n, 1]
         points[n, 0, 0] = x
         points[n, 0, 1] = y
+        elapsed = 0.0
         for t in range(int(params[k.P_MAX_STEPS])):
-            s = k.state_index(params, clock, nxc, nyc, x, y, t0 + t * dt)
+            now = k.step_start(params, t0, t, elapsed)
+            s = k.state_index(params, clock, nxc, nyc, x, y, now)
             a = 0
             for b in range(1, q.shape[1]):
                 if q[s, b] > q[s, a]:
                     a = b
-            x, y, _r, e, blocked, rch, done = k.env_step(w, x, y, a, t, t0, k.REWARD_ENERGY)
+            x, y, _r, e, blocked, rch, done = k.env_step_at(w, x, y, a, t, now, k.REWARD_ENERGY)
+            elapsed += k.action_seconds(w, a)
+            speeds[n, t] = w.dirs[a, 2]
             points[n, t + 1, 0] = x
             points[n, t + 1, 1] = y
             effort[n] += e
@@ -128,6 +131,7 @@ class TabularPolicy:
             np.zeros(n),
             np.zeros(n, dtype=np.int64),
             np.zeros(n, dtype=bool),
+            np.zeros((n, world.max_steps)),
         )
         flat_q = np.ascontiguousarray(self.q.reshape(-1, self.q.shape[-1]))
         t0 = world.departure_or_default(departure)

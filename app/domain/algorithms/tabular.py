@@ -95,7 +95,7 @@ def _run_episodes(
     first,
     count,
 ):  # type: ignore[no-untyped-def]
-    """``clock``: [departure window start, window length, time-bin origin, bin width, bins, dt]."""
+    """``clock``: [departure window start, window length, time-bin origin, bin width, bins, longest dt]."""
     params = w.params
     max_steps = int(params[k.P_MAX_STEPS])
     for e in range(first, first + count):
@@ -106,9 +106,11 @@ def _run_episodes(
         total = 0.0
         n = 0
         hit = False
+        elapsed = 0.0
         for t in range(max_steps):
-            x2, y2, r, _effort, _blocked, rch, done = k.env_step(w, x, y, a, t, t0, reward_kind)
-            s2 = k.state_index(params, clock, nxc, nyc, x2, y2, t0 + (t + 1) * clock[5])
+            x2, y2, r, _effort, _blocked, rch, done = k.env_step_at(w, x, y, a, t, k.step_start(params, t0, t, elapsed), reward_kind)
+            elapsed += k.action_seconds(w, a)
+            s2 = k.state_index(params, clock, nxc, nyc, x2, y2, k.step_start(params, t0, t + 1, elapsed))
             a2 = _choose(q, s2, epsilon, rng)
             if done:
                 td_target = r
@@ -131,7 +133,7 @@ def _run_episodes(
 def tabular_clock(world: World, time_bins: int, departure_window: tuple[float, float] | None) -> np.ndarray:
     """The time axis of a tabular state: bins over the departure window plus one full episode."""
     lo, hi = departure_window or (world.start_time, world.start_time)
-    dt = world.vessel.dt
+    dt = world.vessel.longest_dt
     span = (hi - lo) + world.max_steps * dt
     return np.array([lo, hi - lo, lo, span / time_bins, float(time_bins), dt])
 
@@ -150,7 +152,7 @@ def train_tabular(
     cfg = config or TabularConfig()
     a = world.arrays
     clock = tabular_clock(world, cfg.time_bins, departure_window)
-    q = np.zeros((cfg.time_bins * cfg.grid_y * cfg.grid_x, 16))
+    q = np.zeros((cfg.time_bins * cfg.grid_y * cfg.grid_x, world.n_actions))
     rng = k.seed_state(seed)
     log = EpisodeLog(episodes)
     start = time.perf_counter()
@@ -179,7 +181,7 @@ def train_tabular(
     meta: dict[str, object] = {"algorithm": "sarsa" if sarsa else "qlearning", "reward": reward.value, "hyperparameters": cfg.to_dict()}
     if cfg.time_bins > 1:
         meta["time_bins"] = {"origin": float(clock[2]), "width": float(clock[3])}
-        policy = TabularPolicy(q.reshape(cfg.time_bins, cfg.grid_y, cfg.grid_x, 16), world.bounds, meta)
+        policy = TabularPolicy(q.reshape(cfg.time_bins, cfg.grid_y, cfg.grid_x, world.n_actions), world.bounds, meta)
     else:
-        policy = TabularPolicy(q.reshape(cfg.grid_y, cfg.grid_x, 16), world.bounds, meta)
+        policy = TabularPolicy(q.reshape(cfg.grid_y, cfg.grid_x, world.n_actions), world.bounds, meta)
     return TrainResult(policy, log, time.perf_counter() - start)

@@ -31,11 +31,14 @@ class StepResult:
 
 
 def step_one(
-    world: World, position: tuple[float, float], action: int, t: int, reward: Reward, departure: float | None = None
+    world: World, position: tuple[float, float], action: int, t: int, reward: Reward, departure: float | None = None, elapsed: float = 0.0
 ) -> tuple[float, ...]:
-    """One vessel, one step (step index ``t`` of a voyage from ``departure`` s): (x', y', reward, effort, blocked, reached, done)."""
+    """One vessel, one step (step index ``t`` of a voyage from ``departure`` s, ``elapsed`` s into it when the
+    vessel chooses speeds): (x', y', reward, effort, blocked, reached, done)."""
     t0 = world.departure_or_default(departure)
-    return tuple(k.env_step(world.arrays, float(position[0]), float(position[1]), int(action), int(t), t0, reward.kernel_code))
+    a = world.arrays
+    now = k.step_start(a.params, t0, int(t), float(elapsed))
+    return tuple(k.env_step_at(a, float(position[0]), float(position[1]), int(action), int(t), now, reward.kernel_code))
 
 
 class VectorEnv:
@@ -58,6 +61,8 @@ class VectorEnv:
         self._rng = k.seed_state(seed)
         self.positions = np.zeros((num_envs, 2))
         self.t = np.zeros(num_envs, dtype=np.int64)
+        self.elapsed = np.zeros(num_envs)
+        """Seconds since each vessel departed (the clock of a vessel that chooses its speed per step)."""
         self.window = departure_window or (world.start_time, world.start_time)
         self.t0 = np.full(num_envs, float(self.window[0]))
         self._out = (
@@ -76,6 +81,7 @@ class VectorEnv:
         else:
             self.positions[:] = positions
             self.t[:] = 0
+            self.elapsed[:] = 0.0
             self.t0[:] = self.world.departure_or_default(departure)
         return self.positions.copy()
 
@@ -86,19 +92,22 @@ class VectorEnv:
         for n in np.flatnonzero(mask):
             self.positions[n] = k.sample_start(a, self._rng)
             self.t[n] = 0
+            self.elapsed[n] = 0.0
             self.t0[n] = lo if hi <= lo else lo + k.rng_next(self._rng) * (hi - lo)
         return self.positions.copy()
 
     @property
     def now(self) -> FloatArray:
         """Each vessel's current time (s)."""
+        if len(self.world.vessel.speed_set) > 1:
+            return self.t0 + self.elapsed
         return self.t0 + self.t * self.world.vessel.dt
 
     def step(self, actions: NDArray[np.int64]) -> StepResult:
         a = self.world.arrays
         xy, rew, eff, blk, rch, done = self._out
         actions = np.asarray(actions, dtype=np.int64)
-        k.vec_step(a, self.positions, actions, self.t, self.t0, self.reward.kernel_code, xy, rew, eff, blk, rch, done)
+        k.vec_step(a, self.positions, actions, self.t, self.t0, self.elapsed, self.reward.kernel_code, xy, rew, eff, blk, rch, done)
         self.positions[:] = xy
         self.t += 1
         return StepResult(xy.copy(), rew.copy(), eff.copy(), blk.copy(), rch.copy(), done.copy())

@@ -12,7 +12,8 @@ implementation of SPEC section 1:
 - ``w.ggeom`` (4,): [x0, y0, dx, dy] of that grid;
 - ``w.obst`` (ny, nx) bool and ``w.ogeom`` (3,) [x0, y0, cell]: the obstacle raster;
 - ``w.params`` (P_COUNT,): the scalars indexed by the ``P_*`` constants below;
-- ``w.dirs`` (16, 2): unit heading vectors;
+- ``w.dirs`` (n_actions, 3): the action table, [cos theta, sin theta, ground speed m/s] per action
+  (``Vessel.actions``: heading ``a % 16`` at the ``a // 16``-th speed; 16 rows with one speed);
 - ``w.params[P_KY0:]``: [y0, dy, k...] after the scalars: the frame's scale factor ``k(y)``
   (frame metres per ground metre) every ``dy`` m of northing from ``y0``; ``[0, 1, 1.0]`` on
   metric fields. Steps, goal distances and durations are ground metres (``scale_at``,
@@ -43,8 +44,10 @@ P_GX, P_GY, P_GOAL_RADIUS = 4, 5, 6
 P_SPEED, P_STEP, P_KAPPA, P_BETA = 7, 8, 9, 10
 P_VFM, P_MAX_STEPS, P_LAMBDA, P_COLLISION_SAMPLES = 11, 12, 13, 14
 P_T0 = 15
-P_COUNT = 16
-P_KY0, P_KDY, P_KTABLE = 16, 17, 18  # the k(y) table's origin, spacing and first entry, after the scalars
+P_MAX_TW2, P_N_SPEEDS = 16, 17  # the through-water limit squared ((m/s)^2; NO_LIMIT2 without one), speeds to choose from
+P_COUNT = 18
+P_KY0, P_KDY, P_KTABLE = 18, 19, 20  # the k(y) table's origin, spacing and first entry, after the scalars
+NO_LIMIT2 = 1e300
 
 # numba's (private) option for compiling without reference counting; kernels that allocate nothing use it.
 NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
@@ -212,20 +215,48 @@ def segment_blocked(w, x0, y0, x1, y1, n_samples):  # type: ignore[no-untyped-de
 
 
 @njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
-def segment_effort(w, x0, y0, x1, y1, t0):  # type: ignore[no-untyped-def]
-    """``kappa * integral ||v_still||^beta dt`` along a straight segment at ground speed, leaving at ``t0`` s.
+def segment_cost(w, x0, y0, x1, y1, t0, speed):  # type: ignore[no-untyped-def]
+    """(effort, peak): ``kappa * integral ||v_still||^beta dt`` along a straight segment at ground ``speed``
+    leaving at ``t0`` s, and the largest ``||v_still||^2`` among its samples (the through-water need, squared).
 
     Midpoint rule with ``EFFORT_SAMPLES`` samples, each at its own time; ``v_net`` has the
-    vessel's speed along the segment (the frame's direction is the true heading: it is
-    conformal) and the segment takes its ground length over the speed.
+    speed along the segment (the frame's direction is the true heading: it is conformal) and the
+    segment takes its ground length over the speed.
     """
     params = w.params
     dx = x1 - x0
     dy = y1 - y0
     length = math.sqrt(dx * dx + dy * dy)
     if length == 0.0:
+        return 0.0, 0.0
+    beta = params[P_BETA]
+    hx = dx / length * speed
+    hy = dy / length * speed
+    acc = 0.0
+    peak = 0.0
+    duration = ground_length(w, y0, y1, length) / speed
+    for k in range(EFFORT_SAMPLES):
+        t = (k + 0.5) / EFFORT_SAMPLES
+        u, v = flow_at(w, x0 + t * dx, y0 + t * dy, t0 + t * duration)
+        sx = hx - u
+        sy = hy - v
+        n2 = sx * sx + sy * sy
+        peak = max(peak, n2)
+        acc += n2 if beta == 2.0 else n2 ** (0.5 * beta)
+    return params[P_KAPPA] * acc * duration / EFFORT_SAMPLES, peak
+
+
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def segment_effort_at(w, x0, y0, x1, y1, t0, speed):  # type: ignore[no-untyped-def]
+    """``segment_cost``'s effort alone. Its own loop, not a call of ``segment_cost``: the peak's reduction
+    beside the sum changes how the compiler reassociates the sum, and the efforts of a vessel without
+    a through-water limit stay bit for bit as they were before the limit existed (tests pin them)."""
+    params = w.params
+    dx = x1 - x0
+    dy = y1 - y0
+    length = math.sqrt(dx * dx + dy * dy)
+    if length == 0.0:
         return 0.0
-    speed = params[P_SPEED]
     beta = params[P_BETA]
     hx = dx / length * speed
     hy = dy / length * speed
@@ -242,39 +273,97 @@ def segment_effort(w, x0, y0, x1, y1, t0):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
-def hold_effort(w, x, y, t0):  # type: ignore[no-untyped-def]
-    """Effort of a blocked step from ``t0``: holding position against the flow for one ``dt`` (flow at mid-step)."""
-    params = w.params
-    u, v = flow_at(w, x, y, t0 + 0.5 * params[P_STEP] / params[P_SPEED])
-    n2 = u * u + v * v
-    beta = params[P_BETA]
-    power = n2 if beta == 2.0 else n2 ** (0.5 * beta)
-    return params[P_KAPPA] * power * params[P_STEP] / params[P_SPEED]
+def segment_effort(w, x0, y0, x1, y1, t0):  # type: ignore[no-untyped-def]
+    """``segment_effort_at`` the vessel's ``speed``."""
+    return segment_effort_at(w, x0, y0, x1, y1, t0, w.params[P_SPEED])
 
 
 @njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
-def env_step(w, x, y, action, t, t0, reward_kind):  # type: ignore[no-untyped-def]
-    """One vessel step from (x, y) with heading ``action`` at step index ``t`` (0-based) of an
-    episode that departed at ``t0`` s (the step starts at ``t0 + t * dt``).
+def feasible_effort(w, x0, y0, x1, y1, t0, speed):  # type: ignore[no-untyped-def]
+    """The segment's effort at ground ``speed``, or -1.0 when a sample needs more than the through-water limit."""
+    if w.params[P_MAX_TW2] == NO_LIMIT2:
+        return segment_effort_at(w, x0, y0, x1, y1, t0, speed)
+    effort, peak = segment_cost(w, x0, y0, x1, y1, t0, speed)
+    return effort if peak <= w.params[P_MAX_TW2] else -1.0
 
+
+N_DIRS = 16  # headings per speed in the action table ``w.dirs``
+
+
+@njit(cache=True, nogil=True, **NO_REFCOUNT)
+def cheapest_leg(w, x0, y0, x1, y1, t0):  # type: ignore[no-untyped-def]
+    """(effort, speed index): the least effort of the segment among the vessel's speeds whose through-water
+    need stays within the limit (the first such speed on ties); (-1.0, -1) when no speed is feasible."""
+    best = -1.0
+    best_i = -1
+    for i in range(int(w.params[P_N_SPEEDS])):
+        e = feasible_effort(w, x0, y0, x1, y1, t0, w.dirs[i * N_DIRS, 2])
+        if e >= 0.0 and (best_i < 0 or e < best):
+            best = e
+            best_i = i
+    return best, best_i
+
+
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def hold_effort_at(w, x, y, t0, speed):  # type: ignore[no-untyped-def]
+    """Effort of a blocked step at ground ``speed`` from ``t0``: holding position against the flow for that
+    step's ``dt`` (flow at mid-step)."""
+    params = w.params
+    u, v = flow_at(w, x, y, t0 + 0.5 * params[P_STEP] / speed)
+    n2 = u * u + v * v
+    beta = params[P_BETA]
+    power = n2 if beta == 2.0 else n2 ** (0.5 * beta)
+    return params[P_KAPPA] * power * params[P_STEP] / speed
+
+
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def hold_effort(w, x, y, t0):  # type: ignore[no-untyped-def]
+    """``hold_effort_at`` the vessel's ``speed``."""
+    return hold_effort_at(w, x, y, t0, w.params[P_SPEED])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def action_seconds(w, action):  # type: ignore[no-untyped-def]
+    """Seconds of a step with ``action`` (``step_length`` ground metres at its speed)."""
+    return w.params[P_STEP] / w.dirs[action, 2]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def step_start(params, t0, t, elapsed):  # type: ignore[no-untyped-def]
+    """Field time at which step ``t`` of a voyage that departed at ``t0`` starts, ``elapsed`` s after departure:
+    ``t0 + t * dt`` with one speed (bit for bit as before speeds existed), ``t0 + elapsed`` with several."""
+    if params[P_N_SPEEDS] == 1.0:
+        return t0 + t * (params[P_STEP] / params[P_SPEED])
+    return t0 + elapsed
+
+
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def env_step_at(w, x, y, action, t, now, reward_kind):  # type: ignore[no-untyped-def]
+    """One vessel step from (x, y) with ``action`` (a heading and a speed: ``w.dirs``) at step index
+    ``t`` (0-based) starting at field time ``now`` s (``step_start``).
+
+    A step that would cross an obstacle, leave the workspace or need more than the through-water
+    limit is blocked: the vessel holds its position for the step's duration.
     Returns (x', y', reward, effort, blocked, reached, done).
     """
     params = w.params
     dirs = w.dirs
     step = params[P_STEP]
-    dt = step / params[P_SPEED]
-    now = t0 + t * dt
+    speed = dirs[action, 2]
+    dt = step / speed
     # ``step`` ground metres are ``step * k`` frame metres, k at the step's midpoint.
     k_mid = scale_at(params, y + 0.5 * step * scale_at(params, y) * dirs[action, 1])
     nx_ = x + step * k_mid * dirs[action, 0]
     ny_ = y + step * k_mid * dirs[action, 1]
     blocked = segment_blocked(w, x, y, nx_, ny_, int(params[P_COLLISION_SAMPLES]))
+    effort = 0.0
+    if not blocked:
+        effort = feasible_effort(w, x, y, nx_, ny_, now, speed)
+        blocked = effort < 0.0
     if blocked:
         nx_ = x
         ny_ = y
-        effort = hold_effort(w, x, y, now)
-    else:
-        effort = segment_effort(w, x, y, nx_, ny_, now)
+        effort = hold_effort_at(w, x, y, now, speed)
     gdx = nx_ - params[P_GX]
     gdy = ny_ - params[P_GY]
     dist = math.sqrt(gdx * gdx + gdy * gdy) / scale_at(params, 0.5 * (ny_ + params[P_GY]))
@@ -299,6 +388,13 @@ def env_step(w, x, y, action, t, t0, reward_kind):  # type: ignore[no-untyped-de
     return nx_, ny_, reward, effort, blocked, reached, done
 
 
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def env_step(w, x, y, action, t, t0, reward_kind):  # type: ignore[no-untyped-def]
+    """``env_step_at`` for step index ``t`` of an episode that departed at ``t0`` s, when the vessel
+    has one speed (the step starts at ``t0 + t * dt``); a vessel that chooses speeds keeps its own clock."""
+    return env_step_at(w, x, y, action, t, step_start(w.params, t0, t, 0.0), reward_kind)
+
+
 @njit(cache=True, nogil=True, **NO_REFCOUNT)
 def vec_step(
     w,
@@ -306,6 +402,7 @@ def vec_step(
     actions,
     t,
     t0,
+    elapsed,
     reward_kind,
     out_xy,
     out_reward,
@@ -314,9 +411,13 @@ def vec_step(
     out_reached,
     out_done,
 ):  # type: ignore[no-untyped-def]
-    """``env_step`` for every vessel (leading axis), writing into the ``out_*`` arrays."""
+    """``env_step_at`` for every vessel (leading axis), writing into the ``out_*`` arrays; ``elapsed`` (s since
+    each vessel departed) grows by each step's duration."""
+    params = w.params
     for n in range(xy.shape[0]):
-        r = env_step(w, xy[n, 0], xy[n, 1], actions[n], t[n], t0[n], reward_kind)
+        now = step_start(params, t0[n], t[n], elapsed[n])
+        r = env_step_at(w, xy[n, 0], xy[n, 1], actions[n], t[n], now, reward_kind)
+        elapsed[n] += action_seconds(w, actions[n])
         out_xy[n, 0] = r[0]
         out_xy[n, 1] = r[1]
         out_reward[n] = r[2]
@@ -327,54 +428,73 @@ def vec_step(
 
 
 @njit(cache=True, nogil=True, **NO_REFCOUNT)
-def polyline_effort(w, points, t0):  # type: ignore[no-untyped-def]
-    """Sum of ``segment_effort`` over consecutive points (k, 2), leaving the first at ``t0`` s at the vessel's speed."""
+def polyline_effort(w, points, t0, speeds):  # type: ignore[no-untyped-def]
+    """Sum of ``segment_effort_at`` over consecutive points (k, 2), leaving the first at ``t0`` s, leg i at ground ``speeds[i]``."""
     total = 0.0
     now = t0
-    speed = w.params[P_SPEED]
     for k in range(points.shape[0] - 1):
         x0 = points[k, 0]
         y0 = points[k, 1]
         x1 = points[k + 1, 0]
         y1 = points[k + 1, 1]
-        total += segment_effort(w, x0, y0, x1, y1, now)
-        now += ground_length(w, y0, y1, math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)) / speed
+        total += segment_effort_at(w, x0, y0, x1, y1, now, speeds[k])
+        now += ground_length(w, y0, y1, math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)) / speeds[k]
     return total
 
 
 @njit(cache=True, nogil=True, inline="always")
-def leg_seconds(w, x0, y0, x1, y1):  # type: ignore[no-untyped-def]
-    """Seconds of one step of a trace: ``dt`` for a blocked step (the vessel stayed put), else the
-    leg's ground length over the speed (a learned step's ``step_length`` ground metres take ``dt``)."""
-    speed = w.params[P_SPEED]
+def leg_seconds(w, x0, y0, x1, y1, speed):  # type: ignore[no-untyped-def]
+    """Seconds of one step of a trace at ground ``speed``: a step's ``dt`` for a blocked step (the vessel stayed
+    put), else the leg's ground length over the speed (a learned step's ``step_length`` ground metres take ``dt``)."""
     if x0 == x1 and y0 == y1:
         return w.params[P_STEP] / speed
     return ground_length(w, y0, y1, math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)) / speed
 
 
 @njit(cache=True, nogil=True)
-def step_efforts(w, points, t0):  # type: ignore[no-untyped-def]
-    """Effort of each step of a trace (k, 2) leaving its first point at ``t0`` s: ``segment_effort``
-    for a move, ``hold_effort`` for a blocked step (the vessel stayed put for one ``dt``), exactly
-    as ``env_step`` charged them; the clock runs as ``point_times`` says."""
+def step_efforts(w, points, t0, speeds):  # type: ignore[no-untyped-def]
+    """Effort of each step of a trace (k, 2) leaving its first point at ``t0`` s, step i at ground ``speeds[i]``:
+    ``segment_effort_at`` for a move, ``hold_effort_at`` for a blocked step (the vessel stayed put for that
+    step's ``dt``), exactly as ``env_step_at`` charged them; the clock runs as ``point_times`` says."""
     out = np.empty(max(points.shape[0] - 1, 0))
     now = t0
     for k in range(points.shape[0] - 1):
         x0, y0, x1, y1 = points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1]
-        out[k] = hold_effort(w, x0, y0, now) if x0 == x1 and y0 == y1 else segment_effort(w, x0, y0, x1, y1, now)
-        now += leg_seconds(w, x0, y0, x1, y1)
+        if x0 == x1 and y0 == y1:
+            out[k] = hold_effort_at(w, x0, y0, now, speeds[k])
+        else:
+            out[k] = segment_effort_at(w, x0, y0, x1, y1, now, speeds[k])
+        now += leg_seconds(w, x0, y0, x1, y1, speeds[k])
     return out
 
 
 @njit(cache=True, nogil=True)
-def point_times(w, points, t0):  # type: ignore[no-untyped-def]
-    """Field time (s) at each point of a trace (k, 2) leaving its first point at ``t0`` s."""
+def step_needs(w, points, t0, speeds):  # type: ignore[no-untyped-def]
+    """Through-water speed (m/s) each step of a trace needs: the largest ``||v_still||`` among its effort
+    samples; a blocked step holds against the flow (``||v_f||`` at mid-step)."""
+    out = np.empty(max(points.shape[0] - 1, 0))
+    now = t0
+    step = w.params[P_STEP]
+    for k in range(points.shape[0] - 1):
+        x0, y0, x1, y1 = points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1]
+        if x0 == x1 and y0 == y1:
+            u, v = flow_at(w, x0, y0, now + 0.5 * step / speeds[k])
+            out[k] = math.sqrt(u * u + v * v)
+        else:
+            out[k] = math.sqrt(segment_cost(w, x0, y0, x1, y1, now, speeds[k])[1])
+        now += leg_seconds(w, x0, y0, x1, y1, speeds[k])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def point_times(w, points, t0, speeds):  # type: ignore[no-untyped-def]
+    """Field time (s) at each point of a trace (k, 2) leaving its first point at ``t0`` s, leg i at ground ``speeds[i]``."""
     out = np.empty(points.shape[0])
     now = t0
     for k in range(points.shape[0]):
         out[k] = now
         if k + 1 < points.shape[0]:
-            now += leg_seconds(w, points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1])
+            now += leg_seconds(w, points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1], speeds[k])
     return out
 
 

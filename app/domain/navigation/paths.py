@@ -26,13 +26,15 @@ class Policy(Protocol):
 
 
 class Trace(NamedTuple):
-    """Raw rollout of n vessels: ``points`` (n, max_steps + 1, 2) m, valid up to ``steps`` + 1."""
+    """Raw rollout of n vessels: ``points`` (n, max_steps + 1, 2) m, valid up to ``steps`` + 1; ``speeds``
+    (n, max_steps) the ground speed of each step's action (m/s)."""
 
     points: FloatArray
     steps: NDArray[np.int64]
     effort: FloatArray
     moved: NDArray[np.int64]
     reached: NDArray[np.bool_]
+    speeds: FloatArray
 
 
 def format_time(seconds: float, geographic: bool) -> str | float:
@@ -47,7 +49,8 @@ class PathResult:
     """A route from ``start``: effort (SPEC 1), time s, distance m, steps, reached, points (k, 2) m.
 
     ``departure`` s (field time), ``beyond_data_s`` the voyage's seconds past the field's last
-    time; ``geographic`` renders departure/arrival as ISO times.
+    time; ``geographic`` renders departure/arrival as ISO times. ``leg_speeds`` (k - 1,): the ground
+    speed of each leg, m/s (None: the vessel's ``speed`` on every leg); ``arrive_by`` the deadline it was planned for.
     """
 
     start: tuple[float, float]
@@ -62,6 +65,10 @@ class PathResult:
     departure: float = 0.0
     beyond_data_s: float = 0.0
     geographic: bool = False
+    leg_speeds: FloatArray | None = None
+    arrive_by: float | None = None
+    max_through_water_speed: float | None = None
+    """The largest through-water speed (m/s) any step of the route needs (``World.route_need``)."""
 
     @property
     def arrival(self) -> float:
@@ -81,6 +88,12 @@ class PathResult:
             "effort_ratio": None if self.effort_ratio is None else round(float(self.effort_ratio), 6),
             "points": np.round(np.asarray(self.points, dtype=np.float64).reshape(-1, 2), 4).tolist(),
         }
+        if self.leg_speeds is not None:
+            out["leg_speed"] = np.round(np.asarray(self.leg_speeds, dtype=np.float64), 6).tolist()
+        if self.arrive_by is not None:
+            out["arrive_by"] = format_time(self.arrive_by, self.geographic)
+        if self.max_through_water_speed is not None:
+            out["max_through_water_speed"] = round(float(self.max_through_water_speed), 6)
         out.update(self.extra)
         return out
 
@@ -95,9 +108,12 @@ def stepwise_trace(world: World, policy: Policy, starts: FloatArray, departure: 
     moved = np.zeros(n, dtype=np.int64)
     steps = np.zeros(n, dtype=np.int64)
     reached = np.zeros(n, dtype=bool)
+    speeds = np.zeros((n, world.max_steps))
     active = np.ones(n, dtype=bool)
-    for _ in range(world.max_steps):
+    action_speed = world.actions.speed
+    for t in range(world.max_steps):
         actions = policy.act(env.positions, env.now)
+        speeds[:, t] = action_speed[actions]
         before = env.positions.copy()
         res = env.step(actions)
         # Vessels already finished stay where they were and accrue nothing.
@@ -110,7 +126,7 @@ def stepwise_trace(world: World, policy: Policy, starts: FloatArray, departure: 
         active &= ~res.done
         if not active.any():
             break
-    return Trace(np.stack(trace, axis=1), steps, effort, moved, reached)
+    return Trace(np.stack(trace, axis=1), steps, effort, moved, reached, speeds)
 
 
 def is_geographic(world: World) -> bool:
@@ -123,22 +139,28 @@ def rollout(world: World, policy: Policy, starts: FloatArray, departure: float |
     t0 = world.departure_or_default(departure)
     compiled = getattr(policy, "greedy_trace", None)
     trace = compiled(world, starts, t0) if compiled is not None else stepwise_trace(world, policy, starts, t0)
-    points, steps, effort, moved, reached = trace
-    n = starts.shape[0]
-    dt = world.vessel.dt
+    points, steps, effort, moved, reached, speeds = trace
     geographic = is_geographic(world)
-    return [
-        PathResult(
-            start=(float(starts[i, 0]), float(starts[i, 1])),
-            reached=bool(reached[i]),
-            steps=int(steps[i]),
-            effort=float(effort[i]),
-            time=float(steps[i] * dt),
-            distance=float(moved[i] * world.vessel.step_length),
-            points=points[i, : steps[i] + 1],
-            departure=t0,
-            beyond_data_s=world.beyond_data(t0, float(steps[i] * dt)),
-            geographic=geographic,
+    chooses = len(world.vessel.speed_set) > 1
+    out = []
+    for i in range(starts.shape[0]):
+        legs = speeds[i, : steps[i]] if chooses else None
+        # One speed: steps x dt, as before speeds existed; several: each step's own duration.
+        duration = float(steps[i] * world.vessel.dt) if legs is None else float((world.vessel.step_length / legs).sum())
+        out.append(
+            PathResult(
+                start=(float(starts[i, 0]), float(starts[i, 1])),
+                reached=bool(reached[i]),
+                steps=int(steps[i]),
+                effort=float(effort[i]),
+                time=duration,
+                distance=float(moved[i] * world.vessel.step_length),
+                points=points[i, : steps[i] + 1],
+                departure=t0,
+                beyond_data_s=world.beyond_data(t0, duration),
+                geographic=geographic,
+                leg_speeds=None if legs is None else legs.copy(),
+                max_through_water_speed=world.route_need(points[i, : steps[i] + 1], t0, legs),
+            )
         )
-        for i in range(n)
-    ]
+    return out

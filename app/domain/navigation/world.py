@@ -15,7 +15,7 @@ from app.domain.fields.gridded import GriddedField
 from app.domain.fields.lamb import LambField
 from app.domain.navigation import kernels as k
 from app.domain.navigation.obstacles import ObstacleMap, Polygon
-from app.domain.navigation.vessel import Vessel, headings
+from app.domain.navigation.vessel import Actions, Vessel, headings
 
 DEFAULT_MAX_STEPS = 200
 DEFAULT_LAMBDA = 5.0
@@ -72,6 +72,15 @@ class World:
     @property
     def bounds(self) -> Bounds:
         return self.flow.bounds
+
+    @property
+    def actions(self) -> Actions:
+        """Each action index's heading and ground speed (headings x speeds): every learner and planner reads this."""
+        return self.vessel.actions
+
+    @property
+    def n_actions(self) -> int:
+        return self.vessel.n_actions
 
     @property
     def start_time(self) -> float:
@@ -192,6 +201,11 @@ class World:
         params[k.P_LAMBDA] = self.goal_lambda
         params[k.P_COLLISION_SAMPLES] = self.collision_samples
         params[k.P_T0] = self.start_time
+        limit = self.vessel.max_through_water
+        params[k.P_MAX_TW2] = k.NO_LIMIT2 if limit is None else limit * limit
+        params[k.P_N_SPEEDS] = len(self.vessel.speed_set)
+        act = self.actions
+        dirs = np.column_stack([headings()[act.heading], act.speed])
         return WorldArrays(
             np.ascontiguousarray(vort, dtype=np.float64),
             grid.astype(np.float64),
@@ -200,23 +214,48 @@ class World:
             np.ascontiguousarray(self.obstacles.blocked),
             self.obstacles.geometry,
             np.concatenate([params, self.scale_table[1], self.scale_table[0]]),
-            headings(),
+            np.ascontiguousarray(dirs),
         )
 
-    def polyline_effort(self, points: FloatArray, departure: float | None = None) -> float:
-        """Effort of following ``points`` (k, 2) m at the vessel's speed from ``departure`` s (SPEC 1 integral through time)."""
-        t0 = self.departure_or_default(departure)
-        return float(k.polyline_effort(self.arrays, np.ascontiguousarray(points, dtype=np.float64), t0))
+    def leg_speeds(self, points: FloatArray, speeds: FloatArray | None = None) -> FloatArray:
+        """Ground speed (k - 1,) of each leg of a route's points (k, 2): ``speeds``, or the vessel's ``speed`` on every leg."""
+        n = max(np.asarray(points).reshape(-1, 2).shape[0] - 1, 0)
+        if speeds is None:
+            return np.full(n, self.vessel.speed)
+        out = np.ascontiguousarray(speeds, dtype=np.float64).reshape(-1)
+        if out.shape[0] != n:
+            raise ValueError(f"{out.shape[0]} leg speeds for {n} legs")
+        return out
 
-    def step_efforts(self, trace: FloatArray, departure: float | None = None) -> FloatArray:
+    def polyline_effort(self, points: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> float:
+        """Effort of following ``points`` (k, 2) m from ``departure`` s, leg i at ``speeds[i]`` (default the vessel's
+        speed): the SPEC 1 integral through time."""
+        t0 = self.departure_or_default(departure)
+        p = np.ascontiguousarray(points, dtype=np.float64)
+        return float(k.polyline_effort(self.arrays, p, t0, self.leg_speeds(p, speeds)))
+
+    def step_efforts(self, trace: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> FloatArray:
         """Effort of each step (k - 1,) of a route's points (k, 2) m leaving at ``departure`` s; they sum to the route's effort."""
         t0 = self.departure_or_default(departure)
-        return np.asarray(k.step_efforts(self.arrays, np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2), t0))
+        p = np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2)
+        return np.asarray(k.step_efforts(self.arrays, p, t0, self.leg_speeds(p, speeds)))
 
-    def point_times(self, trace: FloatArray, departure: float | None = None) -> FloatArray:
+    def step_needs(self, trace: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> FloatArray:
+        """Through-water speed (k - 1,) m/s each step of a route's points (k, 2) needs: its largest ``||v_still||``."""
+        t0 = self.departure_or_default(departure)
+        p = np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2)
+        return np.asarray(k.step_needs(self.arrays, p, t0, self.leg_speeds(p, speeds)))
+
+    def route_need(self, trace: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> float:
+        """The largest through-water speed (m/s) any step of a route needs (0 for a route of no steps)."""
+        needs = self.step_needs(trace, departure, speeds)
+        return float(needs.max()) if needs.size else 0.0
+
+    def point_times(self, trace: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> FloatArray:
         """Field time (s) at each of a route's points (k, 2) m leaving at ``departure`` s: the clock ``step_efforts`` runs on."""
         t0 = self.departure_or_default(departure)
-        return np.asarray(k.point_times(self.arrays, np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2), t0))
+        p = np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2)
+        return np.asarray(k.point_times(self.arrays, p, t0, self.leg_speeds(p, speeds)))
 
     def segment_blocked(self, a_xy: FloatArray, b_xy: FloatArray) -> bool:
         """Dense collision test of one segment (spacing no coarser than the raster)."""
