@@ -15,11 +15,11 @@ Registrar = Callable[[argparse._SubParsersAction], None]  # type: ignore[type-ar
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from app.cli import fields, navigation, service, viewer
+    from app.cli import departures, fields, navigation, service, viewer
 
     parser = argparse.ArgumentParser(prog="flowroute", description="Energy-efficient vessel routing in ocean currents.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for register in (navigation.register, fields.register, viewer.register, service.register):
+    for register in (navigation.register, departures.register, fields.register, viewer.register, service.register):
         register(sub)
     return parser
 
