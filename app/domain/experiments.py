@@ -113,12 +113,18 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
     vessel_spec = data.get("vessel", {}) or {}
     if not isinstance(vessel_spec, dict):
         raise InvalidInput("scenario.vessel", "must be an object {speed, step_length}")
-    speed = _number(vessel_spec.get("speed", 1.0), "scenario.vessel.speed")
+    raw_speeds = vessel_spec.get("speeds")
+    if raw_speeds is not None and (not isinstance(raw_speeds, list) or not raw_speeds):
+        raise InvalidInput("scenario.vessel.speeds", "must be a non-empty list of ground speeds (m/s)")
+    speeds = tuple(_number(v, f"scenario.vessel.speeds[{i}]") for i, v in enumerate(raw_speeds or ()))
+    speed = _number(vessel_spec.get("speed", max(speeds) if speeds else 1.0), "scenario.vessel.speed")
+    raw_limit = vessel_spec.get("max_through_water")
+    limit = None if raw_limit is None else _number(raw_limit, "scenario.vessel.max_through_water")
     given_step = vessel_spec.get("step_length")
     defaults = problem_defaults(flow, None if given_step is None else _number(given_step, "scenario.vessel.step_length"))
     step = defaults.step_length
     try:
-        vessel = Vessel(speed=speed, step_length=step)
+        vessel = Vessel(speed=speed, step_length=step, speeds=speeds, max_through_water=limit)
     except InvalidInput as exc:
         raise InvalidInput(f"scenario.{exc.field}", exc.reason) from None
     if "goal" not in data:

@@ -33,6 +33,16 @@ class VesselIn(Strict):
         default=None, ge=MIN_VESSEL_SPEED, le=MAX_VESSEL_SPEED, allow_inf_nan=False, description="Ground speed m/s (default 1, 0.001 to 1000)."
     )
     step_length: PositiveFloat | None = Field(default=None, description="Meters per step (default 3 % of the shorter side).")
+    speeds: list[Annotated[float, Field(ge=MIN_VESSEL_SPEED, le=MAX_VESSEL_SPEED, allow_inf_nan=False)]] | None = Field(
+        default=None,
+        min_length=1,
+        max_length=8,
+        description="Ground speeds m/s the vessel may choose at each step (default [speed]); speed defaults to the fastest.",
+    )
+    max_through_water: float | None = Field(
+        default=None, gt=0, le=MAX_VESSEL_SPEED, allow_inf_nan=False,
+        description="m/s: a step is feasible only if ||v_ground - v_flow|| stays within it at every effort sample.",
+    )  # fmt: skip
 
 
 MAX_OFFSET = 2**31 - 1

@@ -26,6 +26,8 @@ class WorldSpec:
     step_length: float
     goal_radius: float | None = None
     max_steps: int = DEFAULT_MAX_STEPS
+    speeds: tuple[float, ...] = ()
+    max_through_water: float | None = None
 
     @classmethod
     def create(
@@ -39,7 +41,10 @@ class WorldSpec:
     ) -> WorldSpec:
         """Resolve the step and ``max_steps`` defaults against the field (``navigation.defaults``)."""
         vessel = vessel or {}
+        speeds = tuple(float(v) for v in vessel.get("speeds") or ())
         speed = vessel.get("speed")
+        speed = max(speeds) if speed is None and speeds else speed
+        limit = vessel.get("max_through_water")
         step = vessel.get("step_length")
         defaults = problem_defaults(flow, None if step is None else float(step))
         return cls(
@@ -49,14 +54,22 @@ class WorldSpec:
             step_length=defaults.step_length,
             goal_radius=None if goal_radius is None else float(goal_radius),
             max_steps=defaults.max_steps if max_steps is None else int(max_steps),
+            speeds=speeds,
+            max_through_water=None if limit is None else float(limit),
         )
 
     @property
     def vessel(self) -> Vessel:
-        return Vessel(speed=self.speed, step_length=self.step_length)
+        return Vessel(speed=self.speed, step_length=self.step_length, speeds=self.speeds, max_through_water=self.max_through_water)
 
-    def vessel_dict(self) -> dict[str, float]:
-        return {"speed": self.speed, "step_length": self.step_length}
+    def vessel_dict(self) -> dict[str, Any]:
+        """The vessel as a job stores it: ``speeds`` and ``max_through_water`` only when set (older jobs have neither)."""
+        out: dict[str, Any] = {"speed": self.speed, "step_length": self.step_length}
+        if self.speeds:
+            out["speeds"] = list(self.speeds)
+        if self.max_through_water is not None:
+            out["max_through_water"] = self.max_through_water
+        return out
 
     def obstacles_list(self) -> list[list[list[float]]]:
         return [[[x, y] for x, y in p] for p in self.obstacles]
