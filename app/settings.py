@@ -53,7 +53,14 @@ class Settings(BaseSettings):
     )
     max_route_points: int = Field(default=250_000, ge=100, description="Cap on one route answer, starts x `max_steps` (refused naming `max_steps`).")
     max_field_samples: int = Field(default=4_000_000, ge=1000, description="Cap on the samples a field's bounds need (the speed scan takes 400 along the shorter side): refuses elongated bounds.")
-    max_grid_cells: int = Field(default=250_000, ge=4, description="Cap on a tabular state grid `grid_x * grid_y` (the Q-table holds 16 values a cell).")
+    max_grid_cells: int = Field(
+        default=250_000, ge=4, description="Cap on a tabular state grid `grid_x * grid_y * time_bins` (the Q-table holds 16 values a state)."
+    )
+    max_learner_bytes: int = Field(
+        default=2 * 1024**3,
+        ge=1024 * 1024,
+        description="Cap on a learner's memory, estimated at submission from its hyperparameters: Q-table, or network, optimiser, replay buffer or rollout, batches (refused naming the costliest key).",
+    )
     max_polygon_vertices: int = Field(default=256, ge=3, description="Cap on the vertices of one obstacle polygon (validation is quadratic in them).")
     max_obstacle_vertices: int = Field(default=2048, ge=3, description="Cap on the vertices of all obstacles of one request.")
     max_body_bytes: int = Field(default=2 * 1024 * 1024, ge=1024, description="Cap on a JSON request body (checked on `Content-Length`, and counted when chunked).")

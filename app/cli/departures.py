@@ -51,7 +51,7 @@ def _table(answer: dict[str, Any]) -> None:
 
 def cmd_departures(args: argparse.Namespace) -> int:
     from app.cli.navigation import _starts, _with_goal
-    from app.domain.algorithms.departures import check_sweep, parse_every, run_forked, run_sequential, sweep_answer
+    from app.domain.algorithms.departures import check_sweep, parse_every, run_pool, run_sequential, sweep_answer
     from app.domain.algorithms.timed import TimedPlanner
     from app.domain.experiments import load_scenario
 
@@ -63,7 +63,7 @@ def cmd_departures(args: argparse.Namespace) -> int:
     planner = TimedPlanner(scenario.world)  # the lattice, built once for every departure and worker
     request = check_sweep(planner, starts, _window(scenario, args.window), every, _arrive_by(scenario, args.arrive_by))
     print(f"departures: {len(request.departures)} x {len(starts)} starts", file=sys.stderr)
-    routes = run_sequential(planner, request) if args.workers == 1 else run_forked(planner, request, args.workers)
+    routes = run_sequential(planner, request) if args.workers == 1 else run_pool(planner, request, args.workers)
     answer = sweep_answer(routes, request, planner)
     if args.json:
         print(json.dumps(answer))

@@ -49,13 +49,29 @@ def _hyperparameters(text: str | None) -> dict[str, Any]:
 
 
 class FileCheckpoint:
-    """A DQN run's checkpoint in one file, replaced atomically (``--checkpoint``)."""
+    """A DQN run's checkpoint in one file, replaced atomically (``--checkpoint``).
+
+    Checked when made, before any training: a directory, a missing folder, an unreadable file or
+    one that is not a checkpoint (read as data, never unpickled as code) is a one-line error.
+    """
 
     def __init__(self, path: Path) -> None:
+        if path.is_dir():
+            raise InvalidInput("checkpoint", f"{path} is a directory; give the path of a file")
+        if not path.parent.is_dir():
+            raise InvalidInput("checkpoint", f"the folder {path.parent} does not exist")
         self.path = path
+        try:
+            self._saved = path.read_bytes() if path.exists() else None
+        except OSError as exc:
+            raise InvalidInput("checkpoint", f"cannot read {path}: {exc.strerror}") from None
+        if self._saved is not None:
+            from app.domain.algorithms.checkpoint_state import read_checkpoint  # torch: only when there is one to read
+
+            read_checkpoint(self._saved, ())
 
     def load(self) -> bytes | None:
-        return self.path.read_bytes() if self.path.is_file() else None
+        return self._saved
 
     def save(self, data: bytes) -> None:
         tmp = self.path.with_name(self.path.name + ".tmp")
@@ -216,8 +232,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     from app.domain.experiments import load_scenario
     from app.domain.navigation.rewards import Reward
 
-    scenario = load_scenario(args.scenario)
     algorithm = Algorithm.parse(args.algorithm)
+    store = None if args.checkpoint is None or algorithm.is_tabular else FileCheckpoint(args.checkpoint)  # checked first
+    scenario = load_scenario(args.scenario)
     reward = Reward.parse(args.reward)
     hyperparameters = _hyperparameters(args.hyperparameters)
     defaults = scenario.defaults
@@ -233,7 +250,6 @@ def cmd_train(args: argparse.Namespace) -> int:
             hyperparameters["threads"] = args.threads
     callback, bar = _progress_bar(episodes, f"{algorithm.value}/{reward.value}")
     try:
-        store = None if args.checkpoint is None or algorithm.is_tabular else FileCheckpoint(args.checkpoint)
         window = _departure_window(scenario, args.departure_window)
         result = train(scenario.world, algorithm, reward, episodes, args.seed, hyperparameters, callback, args.device, store, window)
     finally:

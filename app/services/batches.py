@@ -18,7 +18,8 @@ from app.schemas.jobs import BatchCreate
 from app.schemas.paths import EFFORT_UNIT
 from app.services.cache import BuildOnceLRU
 from app.services.errors import NotFound
-from app.services.jobs import check_training, inline_field, job_public, job_returns, new_job
+from app.services.jobs import check_training, inline_field, job_public, job_returns, learner_hyperparameters, new_job
+from app.services.limits import check_learner_size
 from app.services.paths import RouteService
 from app.services.problems import resolve_field, resolve_problem
 from app.settings import Settings
@@ -51,6 +52,8 @@ def submit_batch(session: Session, settings: Settings, body: BatchCreate) -> tup
         per_algorithm[algorithm] = body.model_copy(update={"hyperparameters": hyperparameters_for(body, algorithm)})
         check_training(settings, algorithm, per_algorithm[algorithm])
     problem = resolve_problem(session, resolve_field(session, body.field_id, inline_field(body)), body)
+    for algorithm, spec in per_algorithm.items():
+        check_learner_size(settings, algorithm, learner_hyperparameters(problem, algorithm, spec.hyperparameters))
     field = problem.field.store(session)  # the writes start here, in the caller's transaction
     batch = BatchRecord(
         id=uuid.uuid4().hex, field_id=field.id, spec=body.model_dump(mode="json", exclude={"field"}) | {"field_id": field.id}

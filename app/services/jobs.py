@@ -22,7 +22,7 @@ from app.domain.fields.projection import GeoFrame
 from app.domain.navigation.rewards import Reward
 from app.schemas.jobs import JobCreate, Problem
 from app.services.errors import NotFound
-from app.services.limits import check_obstacles, check_state_grid
+from app.services.limits import check_learner_size, check_obstacles
 from app.services.problems import resolve_field, resolve_problem
 from app.settings import Settings
 from app.storage import queue
@@ -47,7 +47,6 @@ def check_training(settings: Settings, algorithm: Algorithm, body: Problem) -> d
     if body.episodes is not None and body.episodes > settings.max_episodes:
         raise InvalidInput("episodes", f"at most {settings.max_episodes} episodes (FLOWROUTE_MAX_EPISODES), got {body.episodes}")
     check_obstacles(settings, body.obstacles)
-    check_state_grid(settings, body.hyperparameters)
     for key, value in body.hyperparameters.items():
         if isinstance(value, float) and not math.isfinite(value):
             raise InvalidInput(f"hyperparameters.{key}", "must be a finite number")
@@ -65,6 +64,11 @@ def departure_window(raw: list[Any] | None, flow: FlowField) -> tuple[float, flo
     return check_window((lo, hi))
 
 
+def learner_hyperparameters(problem: Any, algorithm: Algorithm, given: dict[str, Any]) -> dict[str, Any]:
+    """The hyperparameters a job trains with: a tabular learner's grid defaults to the problem's."""
+    return {**problem.defaults.tabular(), **given} if algorithm.is_tabular else dict(given)
+
+
 def new_job(
     field: FieldRecord, body: Problem, problem: Any, algorithm: Algorithm, reward: Reward, seed: int, max_episodes: int, batch_id: str | None = None
 ) -> JobRecord:
@@ -72,7 +76,7 @@ def new_job(
     default episodes stay within ``max_episodes`` (FLOWROUTE_MAX_EPISODES), as given ones must."""
     problem_spec = problem.spec
     defaults = problem.defaults
-    hyperparameters = {**defaults.tabular(), **body.hyperparameters} if algorithm.is_tabular else dict(body.hyperparameters)
+    hyperparameters = learner_hyperparameters(problem, algorithm, body.hyperparameters)
     episodes = min(default_episodes(algorithm, defaults.episodes, hyperparameters), max_episodes)
     return JobRecord(
         id=uuid.uuid4().hex,
@@ -101,6 +105,7 @@ def submit_job(session: Session, settings: Settings, body: JobCreate) -> JobReco
     queued job and its inline field, if any: one transaction, which the caller commits."""
     check_training(settings, body.algorithm, body)
     problem = resolve_problem(session, resolve_field(session, body.field_id, inline_field(body)), body)
+    check_learner_size(settings, body.algorithm, learner_hyperparameters(problem, body.algorithm, body.hyperparameters))
     departure_window(body.departure_window, problem.flow)
     job = new_job(problem.field.store(session), body, problem, body.algorithm, body.reward, body.seed, settings.max_episodes)
     session.add(job)

@@ -9,12 +9,14 @@ field.
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
 
 from app.domain.algorithms.planner import Planner
 from app.domain.algorithms.tabular import TabularConfig
+from app.domain.algorithms.training import Algorithm, Config, make_config
 from app.domain.errors import InvalidInput
 from app.settings import Settings
 
@@ -51,16 +53,76 @@ def check_obstacles(settings: Settings, obstacles: Any, where: str = "obstacles"
         )
 
 
-def check_state_grid(settings: Settings, hyperparameters: dict[str, Any]) -> None:
-    """The tabular state grid ``grid_x * grid_y`` within ``max_grid_cells`` (the Q-table is 16 floats a cell)."""
-    default = TabularConfig()
-    nx, ny = hyperparameters.get("grid_x", default.grid_x), hyperparameters.get("grid_y", default.grid_y)
-    if not all(isinstance(n, int) and not isinstance(n, bool) for n in (nx, ny)):
-        return  # the algorithm's own config check names the malformed value
-    if nx * ny > settings.max_grid_cells:
-        raise InvalidInput(
-            "hyperparameters.grid_x", f"grid_x * grid_y is {nx * ny}; at most {settings.max_grid_cells} cells (FLOWROUTE_MAX_GRID_CELLS)"
-        )
+FLOAT_BYTES = 4
+"""Networks, replay buffers and rollouts are float32 tensors."""
+N_ACTIONS = 16
+N_INPUTS = 3
+"""A network's inputs: the position and, on a time-varying field, the time (the larger case)."""
+ENV_BYTES = 512
+"""One vessel's state in a batched environment: position, clock, return, RNG (numpy, generous)."""
+MAX_THREADS = 256
+"""Torch intra-op threads one run may ask for: more than any worker host has cores."""
+
+
+def network_weights(width: int, layers: int) -> int:
+    """Parameters of the largest Q-network of that shape: dueling head, LayerNorm after every hidden layer."""
+    return (N_INPUTS + 1) * width + (layers - 1) * (width + 1) * width + (width + 1) * (N_ACTIONS + 1) + 2 * layers * width
+
+
+def learner_bytes(config: Config) -> int:
+    """Estimated memory of a learner's run (bytes), from its configuration alone (exact Python integers).
+
+    Tabular: the Q-table, ``grid_x * grid_y * time_bins`` states x 16 float64. The DQN family:
+    the network (weights, gradients, Adam's two moments and, for DQN, a target copy), the
+    activations of its largest batch kept for the backward pass, the replay buffer (DQN, twice:
+    a checkpoint copies it) or the rollout (PQN), and the vessels stepped together.
+    """
+    if isinstance(config, TabularConfig):
+        return config.grid_x * config.grid_y * config.time_bins * N_ACTIONS * 8
+    width, layers, envs = int(config.hidden), int(config.n_hidden), int(config.num_envs)
+    weights = network_weights(width, layers)
+    buffer_size = int(getattr(config, "buffer_size", 0))
+    rollout = int(getattr(config, "rollout_steps", 0)) * envs
+    copies = 5 if buffer_size else 4
+    rows = max(int(getattr(config, "batch_size", 0)), envs, rollout // max(1, int(getattr(config, "minibatches", 1))))
+    activations = 4 * rows * width * layers + 2 * rows * N_ACTIONS
+    transitions = 2 * buffer_size + 2 * rollout  # each: 2 observations, action (int64), reward, done
+    return FLOAT_BYTES * (copies * weights + activations) + transitions * (2 * N_INPUTS * FLOAT_BYTES + 16) + envs * ENV_BYTES
+
+
+def check_learner_size(settings: Settings, algorithm: Algorithm, hyperparameters: dict[str, Any]) -> None:
+    """Refuse at submission a learner that cannot fit (a 19 GB network, ``hidden: 1e308``, a Q-table
+    that ``time_bins`` multiplies past the grid cap), naming the given key that costs the most:
+    the one whose default would shrink the estimate the most."""
+    config = make_config(algorithm, hyperparameters)
+    threads = int(getattr(config, "threads", 0))
+    if threads > MAX_THREADS:
+        raise InvalidInput("hyperparameters.threads", f"at most {MAX_THREADS} threads, got {threads}")
+    if isinstance(config, TabularConfig):
+        states = config.grid_x * config.grid_y * config.time_bins
+        if states > settings.max_grid_cells:
+            key = "hyperparameters.time_bins" if "time_bins" in hyperparameters else "hyperparameters.grid_x"
+            raise InvalidInput(
+                key,
+                f"grid_x * grid_y * time_bins is {config.grid_x} x {config.grid_y} x {config.time_bins} = {states} states; "
+                f"at most {settings.max_grid_cells} (FLOWROUTE_MAX_GRID_CELLS)",
+            )
+    need = learner_bytes(config)
+    if need <= settings.max_learner_bytes:
+        return
+    given = [key for key in hyperparameters if key in {f.name for f in fields(config)}]
+    costliest = min(
+        given, key=lambda key: learner_bytes(make_config(algorithm, {k: v for k, v in hyperparameters.items() if k != key})), default=None
+    )
+    raise InvalidInput(
+        "hyperparameters" if costliest is None else f"hyperparameters.{costliest}",
+        f"the {algorithm.value} learner would need about {_gib(need)} of memory, over the limit of "
+        f"{_gib(settings.max_learner_bytes)} (FLOWROUTE_MAX_LEARNER_BYTES)" + ("" if costliest is None else f"; {costliest} costs the most"),
+    )
+
+
+def _gib(n: int) -> str:
+    return f"{n / 2**30:.3g} GiB" if n < 2**1000 else "over 1e290 GiB"
 
 
 def planner_work(planner: Planner) -> int:

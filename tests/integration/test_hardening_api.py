@@ -19,7 +19,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.integration.conftest import FAST, Database, Server
+from tests.integration.conftest import FAST, Database, Server, unique_field
 from tests.integration.real_fields import BOX, TIME, currents_file
 
 KEY = "hardening-key"
@@ -122,3 +122,30 @@ def test_media_types_compare_case_insensitively(server: Server, api: httpx.Clien
     uploaded = api.post("/v1/fields", content=request.read(), headers={"content-type": content_type})
     assert uploaded.status_code == 201, uploaded.text
     assert uploaded.json()["source"] == "netcdf"
+
+
+# -- learner sizes, estimated at submission ------------------------------------------------
+
+
+def test_learner_sizes_are_bounded_at_submission(api: httpx.Client) -> None:
+    """time_bins multiplied the Q-table past the grid cap (8 GB accepted); a 19 GB network and
+    ``hidden: 1e308`` got 202 and failed on the worker."""
+    field = unique_field(api, 18_000 + time.time() % 1)
+    trip = {"field_id": field, "goal": [100, 50], "episodes": 10}
+    refused = {
+        "time_bins": ("qlearning", {"grid_x": 500, "grid_y": 500, "time_bins": 256}),
+        "hidden": ("dqn", {"hidden": 1e308}),
+        "buffer_size": ("dueling_dqn", {"buffer_size": 10**9}),
+        "threads": ("dqn", {"threads": 10**6}),
+    }
+    for key, (algorithm, hyperparameters) in refused.items():
+        response = api.post("/v1/jobs", json={**trip, "algorithm": algorithm, "hyperparameters": hyperparameters})
+        assert loc(response) == ["body", "hyperparameters", key], response.text
+    network = api.post("/v1/jobs", json={**trip, "algorithm": "dqn", "hyperparameters": {"hidden": 20_000, "n_hidden": 12}})
+    assert loc(network) == ["body", "hyperparameters", "hidden"]
+    weights = 11 * 20_000 * 20_000 * 4  # the hidden-to-hidden float32 weights alone: 17.6 GB
+    assert float(network.json()["detail"][0]["msg"].split("about ")[1].split(" GiB")[0]) * 2**30 > weights
+    batch = api.post("/v1/batches", json={**trip, "algorithms": ["qlearning", "dqn"], "seeds": 1, "hyperparameters": {"dqn": {"num_envs": 10**9}}})
+    assert loc(batch) == ["body", "hyperparameters", "num_envs"], batch.text
+    fits = api.post("/v1/jobs", json={**trip, "algorithm": "dqn", "hyperparameters": {"hidden": 256, "buffer_size": 1_000_000}})
+    assert fits.status_code == 202, fits.text

@@ -8,7 +8,8 @@ still meets the deadline (``latest``).
 The departures are independent searches on one lattice, so they run in parallel: the lattice
 (``TimedPlanner``: free nodes, goal links) is built once and shared with every worker, and each
 task plans every start at one departure (its edge collision cache then serves them all). Here a
-pool of forked processes (the CLI); the service sends the same task, ``route_departure``, to Ray.
+pool of processes (``run_pool``: the CLI, and the service without Ray); the service sends the same
+task, ``route_departure``, to Ray when it runs one (workers/sweeps.py).
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ import math
 import os
 import re
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
 
+from app.domain.algorithms.cancel import CancelFlag
 from app.domain.algorithms.timed import TimedPlanner
 from app.domain.data_span import check_window_in_data
 from app.domain.errors import InvalidInput
@@ -36,7 +38,9 @@ MAX_DEPARTURES = 200
 MAX_SWEEP_ROUTES = 2000
 """Departures x starts one sweep may plan."""
 
-_DURATION = re.compile(r"^P(?:(\d+(?:\.\d+)?)W)?(?:(\d+(?:\.\d+)?)D)?(?:T(?:(\d+(?:\.\d+)?)H)?(?:(\d+(?:\.\d+)?)M)?(?:(\d+(?:\.\d+)?)S)?)?$")
+_DURATION = re.compile(
+    r"^P(?:(\d+(?:\.\d+)?)W)?(?:(\d+(?:\.\d+)?)D)?(?:T(?:(\d+(?:\.\d+)?)H)?(?:(\d+(?:\.\d+)?)M)?(?:(\d+(?:\.\d+)?)S)?)?$"
+)
 
 
 def parse_every(value: Any, field: str = "every") -> float:
@@ -68,7 +72,9 @@ def departure_times(window: tuple[float, float], every: float, max_departures: i
     lo, hi = window
     count = math.floor((hi - lo) / every * (1 + 1e-12) + 1e-9) + 1
     if count > max_departures:
-        raise InvalidInput("every", f"gives {count} departures in the window; at most {max_departures}: use a longer step or a shorter window")
+        raise InvalidInput(
+            "every", f"gives {count} departures in the window; at most {max_departures}: use a longer step or a shorter window"
+        )
     return [lo + i * every for i in range(count)]
 
 
@@ -97,7 +103,8 @@ def check_sweep(
     starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
     if len(departures) * len(starts) > max_routes:
         raise InvalidInput(
-            "window", f"{len(departures)} departures x {len(starts)} starts is over {max_routes} routes: a longer step, a shorter window or fewer starts"
+            "window",
+            f"{len(departures)} departures x {len(starts)} starts is over {max_routes} routes: a longer step, a shorter window or fewer starts",
         )
     if arrive_by is not None and not (math.isfinite(arrive_by) and arrive_by > span[0]):
         raise InvalidInput("arrive_by", "must be after the window's start")
@@ -110,10 +117,15 @@ def route_departure(planner: TimedPlanner, starts: FloatArray, departure: float,
 
 
 _SHARED: TimedPlanner | None = None
-"""The planner a forked pool worker inherited from its parent (built there once)."""
+"""The planner of a pool worker, installed once per process (inherited on fork, unpickled once on spawn)."""
 
 
-def _forked_task(starts: FloatArray, departure: float, arrive_by: float | None) -> list[PathResult]:
+def _install(planner: TimedPlanner) -> None:
+    global _SHARED
+    _SHARED = planner
+
+
+def _pool_task(starts: FloatArray, departure: float, arrive_by: float | None) -> list[PathResult]:
     assert _SHARED is not None, "a sweep worker without its planner"
     return route_departure(_SHARED, starts, departure, arrive_by)
 
@@ -127,24 +139,23 @@ def run_sequential(planner: TimedPlanner, request: SweepRequest) -> list[list[Pa
     return [route_departure(planner, request.starts, d, request.arrive_by) for d in request.departures]
 
 
-def run_forked(planner: TimedPlanner, request: SweepRequest, workers: int | None = None) -> list[list[PathResult]]:
-    """Every departure's routes on a pool of forked processes that share ``planner``'s lattice (copy-on-write).
-
-    Fork, not spawn: the lattice and the compiled kernels come with the fork, nothing is pickled
-    but the answers. Only for single-threaded callers (the CLI, the benchmark): a fork of a process
-    with other threads running may copy a held lock.
-    """
+def run_pool(
+    planner: TimedPlanner, request: SweepRequest, workers: int | None = None, start_method: str = "fork", cancel: CancelFlag | None = None
+) -> list[list[PathResult]]:
+    """Every departure's routes on a pool of processes that share ``planner``'s lattice: each worker gets it once
+    (``fork``: copy-on-write with the compiled kernels, for single-threaded callers such as the CLI; ``spawn``:
+    pickled once per worker, for a process with other threads running, where a fork may copy a held lock).
+    ``Cancelled`` once ``cancel`` is set (departures not started are dropped; running ones finish)."""
     n = min(workers or default_workers(), len(request.departures))
     if n <= 1:
         return run_sequential(planner, request)
-    global _SHARED
-    _SHARED = planner
-    try:
-        with ProcessPoolExecutor(n, mp_context=get_context("fork")) as pool:
-            futures = [pool.submit(_forked_task, request.starts, d, request.arrive_by) for d in request.departures]
-            return [f.result() for f in futures]
-    finally:
-        _SHARED = None
+    with ProcessPoolExecutor(n, mp_context=get_context(start_method), initializer=_install, initargs=(planner,)) as pool:
+        futures = [pool.submit(_pool_task, request.starts, d, request.arrive_by) for d in request.departures]
+        while wait(futures, timeout=0.2).not_done:
+            if cancel is not None and cancel.is_set:
+                pool.shutdown(wait=False, cancel_futures=True)
+                cancel.check()
+        return [f.result() for f in futures]
 
 
 def _arrives(path: PathResult, arrive_by: float | None) -> bool:

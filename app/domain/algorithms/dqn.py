@@ -28,6 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from app.domain.algorithms.checkpoint_state import read_checkpoint
 from app.domain.algorithms.dqn_config import DQNConfig, auto_reward_scale
 from app.domain.algorithms.networks import QNetwork
 from app.domain.algorithms.policy import network_input
@@ -167,7 +168,7 @@ def train_dqn(
     gen.manual_seed(seed)
     rng = np.random.default_rng(seed)
     saved = checkpoint.load() if checkpoint is not None else None
-    state = torch.load(io.BytesIO(saved), weights_only=False) if saved is not None else {}
+    state = read_checkpoint(saved, ("q_network", "target_network", "optimizer", "buffer", "done", "returns", "reached", "steps", "rng", "generator", "resumes")) if saved is not None else {}
     # A checkpoint from before time inputs has no "time_input": its network is position-only.
     clock = state.get("time_input") if saved is not None else network_clock(world, departure_window)
     clock = None if clock is None else (float(clock[0]), float(clock[1]))
