@@ -16,7 +16,8 @@ locally sensed flow (u, v) in m/s at the vessel's time (``observe_flow=True``), 
 time-varying field by the vessel's time in s since the field's first time (``observe_time``,
 on by default there). Episodes depart at uniformly random times in ``departure_window`` (field
 s; default the field's first time); ``reset(options={"departure": t})`` fixes it. Actions: the 16 headings of
-SPEC 1. Rewards: ``energy`` or ``lan`` (SPEC 1). ``info`` carries the step's ``effort`` and
+SPEC 1, times the vessel's ``speeds`` when it chooses among several (``World.actions``: heading ``a % 16``
+at speed ``speeds[a // 16]``). Rewards: ``energy`` or ``lan`` (SPEC 1). ``info`` carries the step's ``effort`` and
 ``blocked``. An episode terminates on reaching the goal and is truncated after the
 scenario's ``max_steps``. The dynamics are the compiled kernels of ``navigation``: the single
 env calls ``step_one``, the vector env wraps one batched ``VectorEnv``.
@@ -42,7 +43,6 @@ from app.domain.fields.base import FloatArray
 from app.domain.navigation import kernels
 from app.domain.navigation.environment import VectorEnv, step_one
 from app.domain.navigation.rewards import Reward
-from app.domain.navigation.vessel import N_HEADINGS
 from app.domain.navigation.world import World
 
 ENV_ID = "flowroute/Navigation-v0"
@@ -85,7 +85,7 @@ def _time_range(world: World, window: tuple[float, float], observe_time: bool | 
     if not observed:
         return None
     t0 = world.start_time
-    return window[0] - t0, window[1] - t0 + world.max_steps * world.vessel.dt
+    return window[0] - t0, window[1] - t0 + world.max_steps * world.vessel.longest_dt
 
 
 def _departure(window: tuple[float, float], state: NDArray[np.uint64]) -> float:
@@ -134,14 +134,16 @@ class NavigationEnv(gymnasium.Env[NDArray[Any], np.int64]):
         times = _time_range(self.world, self.window, observe_time)
         self.observe_time = times is not None
         self.observation_space = _observation_space(self.world, observe_flow, times)
-        self.action_space = spaces.Discrete(N_HEADINGS)
+        self.action_space = spaces.Discrete(self.world.n_actions)
         self.position = np.zeros(2)
         self.t = 0
+        self.elapsed = 0.0
+        """s since departure: the clock of a vessel that chooses its speed per step."""
         self.departure = self.window[0]
         self._starts: NDArray[np.uint64] | None = None
 
     def _obs(self) -> NDArray[np.float32]:
-        now = np.array([self.departure + self.t * self.world.vessel.dt])
+        now = np.array([kernels.step_start(self.world.arrays.params, self.departure, self.t, self.elapsed)])
         return _observe(self.world, self.position[None], now, self.observe_flow, self.observe_time)[0]
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -160,15 +162,19 @@ class NavigationEnv(gymnasium.Env[NDArray[Any], np.int64]):
         else:
             self.departure = _departure(self.window, self._starts)
         self.t = 0
+        self.elapsed = 0.0
         return self._obs(), {}
 
     def step(self, action: int | np.integer[Any]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if not self.action_space.contains(action):
-            raise InvalidInput("action", f"must be an integer heading in [0, {N_HEADINGS}), got {action!r}")
+            raise InvalidInput("action", f"must be an integer action (heading x speed) in [0, {self.world.n_actions}), got {action!r}")
         here = (float(self.position[0]), float(self.position[1]))
-        x, y, reward, effort, blocked, reached, done = step_one(self.world, here, int(action), self.t, self.reward, self.departure)
+        x, y, reward, effort, blocked, reached, done = step_one(
+            self.world, here, int(action), self.t, self.reward, self.departure, self.elapsed
+        )
         self.position = np.array([x, y])
         self.t += 1
+        self.elapsed += self.world.vessel.step_length / float(self.world.actions.speed[int(action)])
         info = {"effort": float(effort), "blocked": bool(blocked)}
         return self._obs(), float(reward), bool(reached), bool(done and not reached), info
 
@@ -205,7 +211,7 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
         times = _time_range(self.world, self.window, observe_time)
         self.observe_time = times is not None
         self.single_observation_space = _observation_space(self.world, observe_flow, times)
-        self.single_action_space = spaces.Discrete(N_HEADINGS)
+        self.single_action_space = spaces.Discrete(self.world.n_actions)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.env = VectorEnv(self.world, num_envs, self.reward)
@@ -225,6 +231,7 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
             self.env.positions[n] = kernels.sample_start(a, self._starts[n])
             self.env.t0[n] = _departure(self.window, self._starts[n])
         self.env.t[mask] = 0
+        self.env.elapsed[mask] = 0.0
 
     def _obs(self) -> NDArray[np.float32]:
         return _observe(self.world, self.env.positions, self.env.now, self.observe_flow, self.observe_time)
@@ -248,8 +255,9 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         actions = np.asarray(actions)
         integral = actions.shape == (self.num_envs,) and np.issubdtype(actions.dtype, np.integer)
-        if not integral or np.any((actions < 0) | (actions >= N_HEADINGS)):
-            raise InvalidInput("actions", f"must be {self.num_envs} integer headings in [0, {N_HEADINGS})")
+        n_actions = self.world.n_actions
+        if not integral or np.any((actions < 0) | (actions >= n_actions)):
+            raise InvalidInput("actions", f"must be {self.num_envs} integer actions (heading x speed) in [0, {n_actions})")
         restarting = self._autoreset.copy()
         # Restarting envs are stepped too (one kernel call), then overwritten with their new start.
         res = self.env.step(actions.astype(np.int64))

@@ -16,8 +16,9 @@ SETTINGS = Settings(_env_file=None)
 
 @pytest.mark.parametrize(("hidden", "n_hidden"), [(64, 2), (7, 1), (300, 4)])
 def test_network_weights_count_the_largest_real_network(hidden: int, n_hidden: int) -> None:
-    network = QNetwork(hidden=hidden, n_hidden=n_hidden, dueling=True, n_inputs=3, layer_norm=True)
-    assert network_weights(hidden, n_hidden) == sum(p.numel() for p in network.parameters())
+    network = QNetwork(hidden=hidden, n_hidden=n_hidden, dueling=True, n_inputs=3)
+    layer_norms = 2 * n_hidden * hidden  # PQN's LayerNorm: a weight and a bias per neuron of each hidden layer
+    assert network_weights(hidden, n_hidden) == sum(p.numel() for p in network.parameters()) + layer_norms
 
 
 def test_a_dqn_estimate_holds_its_network_optimiser_and_buffer() -> None:

@@ -9,6 +9,7 @@ ByteTensor). What comes out is checked before a run trusts it.
 
 from __future__ import annotations
 
+import importlib
 import io
 from collections.abc import Iterable
 from typing import Any
@@ -18,7 +19,7 @@ import torch
 
 from app.domain.errors import InvalidInput
 
-NUMPY_ARRAYS: list[Any] = [np.ndarray, np.dtype, np._core.multiarray._reconstruct] + [
+NUMPY_ARRAYS: list[Any] = [np.ndarray, np.dtype, importlib.import_module("numpy._core.multiarray")._reconstruct] + [
     type(np.dtype(kind)) for kind in (np.float64, np.float32, np.int64, np.int32, np.bool_)
 ]
 LOG_ARRAYS = ("returns", "reached", "steps")

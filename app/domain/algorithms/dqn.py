@@ -115,7 +115,7 @@ def network_clock(world: World, departure_window: tuple[float, float] | None) ->
     if world.flow.is_static:
         return None
     lo, hi = departure_window or (world.start_time, world.start_time)
-    return float(lo), float(hi - lo) + world.max_steps * world.vessel.dt
+    return float(lo), float(hi - lo) + world.max_steps * world.vessel.longest_dt
 
 
 class _SigtermFlag:
@@ -173,8 +173,8 @@ def train_dqn(
     clock = state.get("time_input") if saved is not None else network_clock(world, departure_window)
     clock = None if clock is None else (float(clock[0]), float(clock[1]))
     n_inputs = 2 if clock is None else 3
-    q_network = QNetwork(16, cfg.hidden, cfg.n_hidden, dueling, n_inputs).to(dev)
-    target_network = QNetwork(16, cfg.hidden, cfg.n_hidden, dueling, n_inputs).to(dev)
+    q_network = QNetwork(world.n_actions, cfg.hidden, cfg.n_hidden, dueling, n_inputs).to(dev)
+    target_network = QNetwork(world.n_actions, cfg.hidden, cfg.n_hidden, dueling, n_inputs).to(dev)
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=cfg.lr)
     online_params: list[torch.Tensor] = list(q_network.parameters())
@@ -226,7 +226,7 @@ def train_dqn(
             with torch.no_grad():
                 greedy = q_network(torch.from_numpy(obs).to(dev)).argmax(dim=1).cpu().numpy()
             explore = rng.random(cfg.num_envs) < cfg.epsilon
-            actions = np.where(explore, rng.integers(0, 16, cfg.num_envs), greedy)
+            actions = np.where(explore, rng.integers(0, world.n_actions, cfg.num_envs), greedy)
             res = env.step(actions)
             buffer.add(obs, actions, res.rewards * reward_scale, network_input(bounds, res.positions, env.now, clock), res.done)
             ep_return += res.rewards
