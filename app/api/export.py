@@ -17,7 +17,7 @@ from fastapi.exceptions import RequestValidationError
 
 from app.domain.errors import InvalidInput
 from app.domain.export import MEDIA_TYPES, RouteFormat, render_routes
-from app.domain.navigation.paths import PathResult
+from app.domain.routes import Route
 from app.schemas.paths import UNITS
 
 FormatQuery = Annotated[
@@ -61,21 +61,6 @@ def negotiate(request: Request, format_: str | None) -> RouteFormat:
     return RouteFormat(format_) if format_ is not None else _accepted(request.headers.get("accept", ""))
 
 
-def _path_result(path: dict[str, Any]) -> PathResult:
-    """A route answer (``PathResult.to_dict()`` plus lon/lat) back as a ``PathResult`` for the exporter."""
-    return PathResult(
-        start=(float(path["start"][0]), float(path["start"][1])),
-        reached=bool(path["reached"]),
-        steps=int(path["steps"]),
-        effort=float(path["effort"]),
-        time=float(path["time"]),
-        distance=float(path["distance"]),
-        points=np.asarray(path["points"], dtype=np.float64).reshape(-1, 2),
-        effort_ratio=path["effort_ratio"],
-        extra={key: path[key] for key in ("lonlat", "start_lonlat", "point_time", "departure") if key in path},
-    )
-
-
 def non_finite(value: Any, where: str) -> str | None:
     """The first number in ``value`` that is infinite or NaN, as ``paths[0].effort``; None when all are finite."""
     if isinstance(value, float):
@@ -100,19 +85,20 @@ def require_finite(paths: list[dict[str, Any]]) -> None:
         raise RequestValidationError([{"loc": ("body",), "msg": reason, "type": "not_finite"}])
 
 
-def route_document(paths: list[dict[str, Any]], fmt: RouteFormat, algorithm: str, echo: dict[str, Any] | None = None) -> Response:
-    """The JSON answer (with the request's ``echo`` keys), or the GeoJSON / GPX document of the routes.
+def route_document(routes: list[Route], fmt: RouteFormat, algorithm: str, echo: dict[str, Any] | None = None) -> Response:
+    """The JSON answer (with the request's ``echo`` keys), or the GeoJSON / GPX / RTZ document of the routes.
 
     JSON is encoded here, not re-validated against ``PathsOut``: the routes are built by our own
     code in that shape, and validating a thousand points per route cost more than computing it.
     No format carries a bare ``Infinity`` or ``NaN``: a route whose numbers overflowed is a 422
     (the inputs are validated so that this cannot happen; this is the last line).
     """
+    paths = [r.public for r in routes]
     require_finite(paths)
     if fmt is RouteFormat.JSON:
         return Response(json.dumps({"units": UNITS, **(echo or {}), "paths": paths}, allow_nan=False), media_type="application/json")
     try:
-        content, media_type = render_routes([_path_result(p) for p in paths], fmt, algorithm)
+        content, media_type = render_routes(routes, fmt, algorithm)
     except InvalidInput as exc:
         raise RequestValidationError([{"loc": ("query", "format"), "msg": exc.reason, "type": "invalid_input"}]) from None
     return Response(content, media_type=media_type)

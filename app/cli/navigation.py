@@ -209,16 +209,14 @@ def _routes(
     return attach_effort_ratios(paths, reference)
 
 
-def _emit(paths: list[PathResult], fmt: str | None, scenario: Scenario, algorithm: str | None) -> None:
-    """A table for people, or a ``--format`` document (lon/lat added on geographic fields)."""
-    from app.domain.data_span import data_span_public
+def _emit(paths: list[PathResult], fmt: str | None, scenario: Scenario, algorithm: str | None, strategy: str | None = None) -> None:
+    """A table for people, or a ``--format`` document of the route values (the API's route objects)."""
     from app.domain.export import render_routes
-    from app.domain.geo import with_lonlat
+    from app.domain.routes import build_routes
 
     if fmt is not None:
-        for p in paths:
-            p.extra.update(data_span_public(scenario.flow))
-        print(render_routes(with_lonlat(paths, scenario.flow), fmt, algorithm)[0])
+        content = render_routes(build_routes(paths, scenario.world, planned=strategy is not None, strategy=strategy), fmt, algorithm)[0]
+        sys.stdout.write(content if content.endswith("\n") else content + "\n")  # the API's document, byte for byte
         return
     print(f"{'start':>16} {'reached':>7} {'steps':>5} {'effort':>9} {'time s':>8} {'dist m':>8} {'ratio':>6}")
     for p in paths:
@@ -299,8 +297,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     scenario = _with_goal(load_scenario(args.scenario), args)
     from app.domain.algorithms.strategies import Strategy, plan_routes
 
-    paths = plan_routes(scenario.world, _starts(scenario, args), Strategy.parse(args.strategy), _departure(scenario, args.departure))
-    _emit(paths, args.format, scenario, "planner")
+    strategy = Strategy.parse(args.strategy)
+    paths = plan_routes(scenario.world, _starts(scenario, args), strategy, _departure(scenario, args.departure))
+    _emit(paths, args.format, scenario, "planner", strategy.value)
     return 0
 
 

@@ -1,25 +1,26 @@
 """Routes out of FlowRoute: JSON, GeoJSON (RFC 7946) and GPX 1.1, for GIS tools and chart plotters.
 
 One entry point, :func:`render_routes`, serves the CLI (``--format``) and the API (``?format=``
-or ``Accept``): it takes the routes as ``PathResult`` s and returns the document and its media
-type. Coordinates are lon/lat when the routes carry ``extra["lonlat"]`` (routes on a geographic
-field, see ``app.domain.geo.with_lonlat``) and meters of the local frame otherwise; each
-GeoJSON feature states which in its ``crs`` and ``units`` properties. GPX has no metric mode,
-so it is refused for meter routes: a chart plotter would put them off the coast of Africa.
+or ``Accept``): it takes the routes as ``Route`` values (``app.domain.routes``, built once by
+the rollout or the planner) and returns the document and its media type; no writer recomputes
+or parses back what the value holds. Coordinates are lon/lat for routes on a geographic field
+and meters of the local frame otherwise; each GeoJSON feature states which in its ``crs`` and
+``units`` properties. GPX has no metric mode, so it is refused for meter routes: a chart
+plotter would put them off the coast of Africa.
 """
 
 from __future__ import annotations
 
 import json
 import xml.etree.ElementTree as ET
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 
 from app.domain.errors import Choice, InvalidInput
 from app.domain.fields.base import FloatArray
-from app.domain.navigation.paths import PathResult
+from app.domain.routes import Route
 
 GPX_NS = "http://www.topografix.com/GPX/1/1"
 
@@ -54,48 +55,58 @@ MEDIA_TYPES = {
 }
 
 
-def _lonlat(path: PathResult) -> FloatArray | None:
-    raw = path.extra.get("lonlat")
-    return None if raw is None else np.asarray(raw, dtype=np.float64).reshape(-1, 2)
+def iso_utc(seconds: float) -> str:
+    """A UNIX time as ISO-8601 UTC to the millisecond (``xsd:dateTime``, RFC 3339): ``2024-03-01T10:00:00.000Z``."""
+    return datetime.fromtimestamp(round(float(seconds), 3), tz=UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
-def is_geographic(paths: list[PathResult]) -> bool:
-    """True when every route carries lon/lat (an empty list is not geographic)."""
-    return bool(paths) and all(_lonlat(p) is not None for p in paths)
+def is_geographic(routes: list[Route]) -> bool:
+    """True when every route is on a geographic field (an empty list is not geographic)."""
+    return bool(routes) and all(r.geographic for r in routes)
 
 
-def _coordinates(path: PathResult, geographic: bool) -> FloatArray:
+def _coordinates(route: Route, geographic: bool) -> FloatArray:
     if not geographic:
-        return np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
-    lonlat = _lonlat(path)
-    if lonlat is None:
-        raise InvalidInput("format", f"the route from {path.start} has no lon/lat; it is not on a geographic field")
-    return lonlat
+        return route.points
+    if route.lonlat is None:
+        raise InvalidInput("format", f"the route from {route.path.start} has no lon/lat; it is not on a geographic field")
+    return np.round(route.lonlat, 6)  # as the JSON answer's lonlat (~0.1 m)
 
 
-def _resolve(paths: list[PathResult], geographic: bool | None) -> bool:
-    return is_geographic(paths) if geographic is None else geographic
+def _resolve(routes: list[Route], geographic: bool | None) -> bool:
+    return is_geographic(routes) if geographic is None else geographic
 
 
-def to_geojson(paths: list[PathResult], algorithm: str | None = None, geographic: bool | None = None) -> dict[str, Any]:
-    """A FeatureCollection with one LineString per route; metrics and CRS in the properties.
+TOTALS = ("reached", "steps", "effort", "time", "distance", "effort_ratio", "departure", "arrival", "duration", "reason")
+"""The route answer's keys each GeoJSON feature carries as properties."""
 
+
+def to_geojson(routes: list[Route], algorithm: str | None = None, geographic: bool | None = None) -> dict[str, Any]:
+    """A FeatureCollection with one LineString per route; its totals, clock and CRS in the properties.
+
+    Each feature carries ``point_time`` (s after departure, one per coordinate) and, on a geographic
+    field, ``datetimes`` (ISO-8601 UTC, one per coordinate: the moving-features convention).
     ``geographic=None`` decides from the routes (lon/lat when they all carry it). A route that
     never moved (a single point) repeats it, since a LineString needs two positions.
     """
-    geo = _resolve(paths, geographic)
+    geo = _resolve(routes, geographic)
     features = []
-    for i, path in enumerate(paths):
-        coords = _coordinates(path, geo)
+    for i, route in enumerate(routes):
+        coords = _coordinates(route, geo)
+        offsets = route.point_time
+        times = route.times
         if len(coords) == 1:
-            coords = np.vstack([coords, coords])
-        d = path.to_dict()
+            coords, offsets, times = np.vstack([coords, coords]), np.repeat(offsets, 2), np.repeat(times, 2)
+        public = route.public
         properties = {
             "algorithm": algorithm,
             "start": [float(v) for v in coords[0]],
-            **{key: d[key] for key in ("reached", "steps", "effort", "time", "distance", "effort_ratio")},
+            **{key: public[key] for key in TOTALS},
             **(GEOGRAPHIC_CRS if geo else METRIC_CRS),
+            "point_time": np.round(offsets, 3).tolist(),
         }
+        if route.geographic:
+            properties["datetimes"] = [iso_utc(t) for t in times]
         features.append(
             {
                 "type": "Feature",
@@ -107,20 +118,21 @@ def to_geojson(paths: list[PathResult], algorithm: str | None = None, geographic
     return {"type": "FeatureCollection", "features": features}
 
 
-def to_gpx(paths: list[PathResult], algorithm: str | None = None) -> str:
+def to_gpx(routes: list[Route], algorithm: str | None = None) -> str:
     """GPX 1.1 with one ``<rte>`` per route, as OpenCPN and chart plotters import it; each ``<rtept>``
-    carries its ``<time>`` when the route answer gave its clock (the API's routes).
+    carries its ``<time>`` (the ETA on the route's clock).
 
     Raises ``InvalidInput("format", ...)`` unless every route carries lon/lat.
     """
-    if not is_geographic(paths):
+    if not is_geographic(routes):
         raise InvalidInput("format", "GPX needs lon/lat: only routes on a geographic (CMEMS) field can be exported as gpx; use geojson")
     ET.register_namespace("", GPX_NS)
     root = ET.Element(f"{{{GPX_NS}}}gpx", {"version": "1.1", "creator": "FlowRoute"})
     metadata = ET.SubElement(root, f"{{{GPX_NS}}}metadata")
     ET.SubElement(metadata, f"{{{GPX_NS}}}name").text = f"FlowRoute {algorithm or 'routes'}"
     label = algorithm or "route"
-    for i, path in enumerate(paths):
+    for i, route in enumerate(routes):
+        path = route.path
         rte = ET.SubElement(root, f"{{{GPX_NS}}}rte")
         ratio = "-" if path.effort_ratio is None else f"{path.effort_ratio:.3f}"
         # GPX 1.1 fixes the child order: name, cmt, desc, src, link, number, type, extensions, rtept.
@@ -134,40 +146,28 @@ def to_gpx(paths: list[PathResult], algorithm: str | None = None) -> str:
         ET.SubElement(rte, f"{{{GPX_NS}}}number").text = str(i + 1)
         if algorithm:
             ET.SubElement(rte, f"{{{GPX_NS}}}type").text = algorithm
-        times = _point_times(path)
-        for j, (lon, lat) in enumerate(_coordinates(path, True)):
+        for (lon, lat), t in zip(_coordinates(route, True), route.times, strict=True):
             point = ET.SubElement(rte, f"{{{GPX_NS}}}rtept", {"lat": repr(float(lat)), "lon": repr(float(lon))})
-            if times is not None:
-                ET.SubElement(point, f"{{{GPX_NS}}}time").text = times[j]
+            ET.SubElement(point, f"{{{GPX_NS}}}time").text = iso_utc(t)
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _point_times(path: PathResult) -> list[str] | None:
-    """The UTC time at each route point (``xsd:dateTime``, a chart plotter's ETA), from the route answer's ISO
-    ``departure`` and per-point ``point_time`` s; None when the route does not carry them."""
-    departure, offsets = path.extra.get("departure"), path.extra.get("point_time")
-    if not isinstance(departure, str) or offsets is None:
-        return None
-    start = datetime.fromisoformat(departure).astimezone(UTC)
-    return [(start + timedelta(seconds=float(s))).strftime("%Y-%m-%dT%H:%M:%SZ") for s in offsets]
-
-
 def render_routes(
-    paths: list[PathResult], fmt: RouteFormat | str, algorithm: str | None = None, geographic: bool | None = None
+    routes: list[Route], fmt: RouteFormat | str, algorithm: str | None = None, geographic: bool | None = None
 ) -> tuple[str, str]:
     """The routes as a ``fmt`` document: ``(content, media_type)``, for the CLI and the API.
 
-    ``json`` is the list of ``PathResult.to_dict()``; ``geojson`` and ``gpx`` as above.
+    ``json`` is the list of the routes' JSON objects (the API's ``paths``); ``geojson`` and ``gpx`` as above.
     ``geographic`` forces lon/lat (True) or meters (False); None decides from the routes.
     """
     kind = fmt if isinstance(fmt, RouteFormat) else RouteFormat.parse(fmt)
     if kind is RouteFormat.JSON:
-        content = json.dumps([p.to_dict() for p in paths])
+        content = json.dumps([r.public for r in routes])
     elif kind is RouteFormat.GEOJSON:
-        content = json.dumps(to_geojson(paths, algorithm, geographic))
+        content = json.dumps(to_geojson(routes, algorithm, geographic))
     else:
         if geographic is False:
             raise InvalidInput("format", "GPX needs lon/lat; it cannot carry metric coordinates")
-        content = to_gpx(paths, algorithm)
+        content = to_gpx(routes, algorithm)
     return content, MEDIA_TYPES[kind]

@@ -4,7 +4,7 @@ GeoJSON), path lon/lat. The one adapter for all of them: the service and the CLI
 The navigation core works in a local metric frame (SPEC 1). A geographic region is a lon/lat
 box mapped to that frame about its centre with :class:`GeoFrame` (equirectangular); this
 module turns what users write in degrees (boxes, goals, starts, GeoJSON obstacles) into
-metres, and adds lon/lat back to routes. Every error is an ``InvalidInput`` naming the field.
+metres, and metres back into lon/lat (``xy_to_lonlat``, which route values use). Every error is an ``InvalidInput`` naming the field.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from app.domain.fields.base import Bounds, FloatArray, FlowField
 from app.domain.fields.gridded import GriddedField
 from app.domain.fields.projection import GeoFrame
 from app.domain.navigation.obstacles import Polygon, validate_polygon
-from app.domain.navigation.paths import PathResult
 
 
 class BBox(NamedTuple):
@@ -256,19 +255,6 @@ def parse_obstacles(obstacles: Any, frame: GeoFrame | None, bounds: Bounds | Non
 def field_frame(flow: FlowField) -> GeoFrame | None:
     """The geographic frame of a field, or None for a synthetic (metre) field."""
     return flow.geo if isinstance(flow, GriddedField) else None
-
-
-def with_lonlat(paths: list[PathResult], flow: FlowField) -> list[PathResult]:
-    """Add ``lonlat`` (every point) and ``start_lonlat`` to each path's JSON when ``flow`` is geographic."""
-    frame = field_frame(flow)
-    if frame is None:
-        return paths
-    for path in paths:
-        lonlat = xy_to_lonlat(frame, np.asarray(path.points, dtype=np.float64).reshape(-1, 2))
-        path.extra["lonlat"] = [[round(float(lon), 6), round(float(lat), 6)] for lon, lat in lonlat]
-        start = xy_to_lonlat(frame, np.asarray([path.start]))[0]
-        path.extra["start_lonlat"] = [round(float(start[0]), 6), round(float(start[1]), 6)]
-    return paths
 
 
 def resolve_geographic_keys(data: Any) -> Any:

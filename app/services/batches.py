@@ -111,7 +111,8 @@ def route_statistics(routes: RouteService, job_ids: list[str]) -> dict[str, Any]
         ctx = routes.job_context(job_id)
         if not ctx.default_starts:
             return {"routes": None}
-        paths, _ = routes.job_paths(job_id, [list(s) for s in ctx.default_starts])
+        routed, _ = routes.job_paths(job_id, [list(s) for s in ctx.default_starts])
+        paths = [r.public for r in routed]
         n_starts = len(paths)
         arrived = [p for p in paths if p["reached"]]
         ratios = [p["effort_ratio"] for p in arrived if p["effort_ratio"] is not None]

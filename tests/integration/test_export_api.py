@@ -54,7 +54,12 @@ def check_geojson(response: httpx.Response, paths: list[dict[str, Any]], algorit
     assert len(doc["features"]) == len(paths)
     for feature, path in zip(doc["features"], paths, strict=True):
         props = feature["properties"]
-        assert set(props) == ROUTE_PROPERTIES and props["algorithm"] == algorithm
+        assert set(props) == ROUTE_PROPERTIES | ({"datetimes"} if geographic else set()) and props["algorithm"] == algorithm
+        assert props["point_time"] == path["point_time"]
+        if geographic:  # the moving-features clock: one ISO time per coordinate, the departure plus point_time
+            depart = datetime.fromisoformat(path["departure"])
+            got = [(datetime.fromisoformat(t) - depart).total_seconds() for t in props["datetimes"]]
+            np.testing.assert_allclose(got[: len(path["point_time"])], path["point_time"], atol=1e-3)
         assert (props["crs"], props["units"]) == (("OGC:CRS84", "degree") if geographic else ("local-xy", "m"))
         assert props["effort"] == path["effort"] and props["reached"] == path["reached"]
         expected = path["lonlat"] if geographic else path["points"]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import Any
 
 import jsonschema
 import numpy as np
@@ -17,10 +16,10 @@ from app.domain.errors import InvalidInput
 from app.domain.export import GPX_NS, MEDIA_TYPES, RouteFormat, render_routes, to_geojson
 from app.domain.fields.gridded import GriddedField
 from app.domain.fields.projection import GeoFrame
-from app.domain.geo import with_lonlat
 from app.domain.navigation.paths import PathResult
 from app.domain.navigation.vessel import Vessel
 from app.domain.navigation.world import World
+from app.domain.routes import Route, build_routes
 
 POSITION = {"type": "array", "minItems": 2, "maxItems": 3, "items": {"type": "number"}}
 LONLAT = {"type": "array", "minItems": 2, "prefixItems": [{"minimum": -180, "maximum": 180}, {"minimum": -90, "maximum": 90}]}
@@ -54,14 +53,20 @@ RFC7946_LINESTRINGS = {
     },
 }
 
-ROUTE_PROPERTIES = {"algorithm", "start", "reached", "steps", "effort", "time", "distance", "effort_ratio", "crs", "units"}
+ROUTE_PROPERTIES = {
+    "algorithm", "start", "reached", "steps", "effort", "time", "distance", "effort_ratio", "departure", "arrival", "duration",
+    "reason", "crs", "units", "point_time",
+}  # fmt: skip
 
 
-def _path(points: list[list[float]], lonlat: list[list[float]] | None = None, ratio: float | None = 1.25) -> PathResult:
+def _path(points: list[list[float]], lonlat: list[list[float]] | None = None, ratio: float | None = 1.25) -> Route:
+    """A route value as ``build_route`` makes them: 7.5 m^2/s and 3 s a step, departing at 2024-03-01T10:00Z on a geographic field."""
     pts = np.array(points, dtype=np.float64)
-    extra: dict[str, Any] = {} if lonlat is None else {"lonlat": lonlat}
     steps = len(points) - 1
-    return PathResult((pts[0, 0], pts[0, 1]), True, steps, 7.5 * steps, 3.0 * steps, 3.0 * steps, pts, ratio, extra)
+    departure = 1_709_287_200.0 if lonlat is not None else 0.0
+    path = PathResult((pts[0, 0], pts[0, 1]), True, steps, 7.5 * steps, 3.0 * steps, 3.0 * steps, pts, ratio, departure=departure)
+    ll = None if lonlat is None else np.array(lonlat, dtype=np.float64)
+    return Route(path, np.full(steps, 7.5), np.arange(steps + 1, dtype=np.float64) * 3.0, 0.0, None, ll, None if ll is None else ll[0])
 
 
 METRIC = [_path([[10, 20], [12.5, 21.7], [15, 23]]), _path([[80, 10], [82, 12]], ratio=None)]
@@ -81,8 +86,9 @@ def test_metric_geojson_validates_and_keeps_meters() -> None:
         assert set(props) == ROUTE_PROPERTIES
         assert (props["crs"], props["units"], props["algorithm"]) == ("local-xy", "m", "qlearning")
         np.testing.assert_allclose(feature["geometry"]["coordinates"], path.points)
-        assert props["start"] == list(path.start)
-        assert (props["effort"], props["steps"], props["reached"]) == (path.effort, path.steps, path.reached)
+        assert props["start"] == list(path.path.start)
+        assert (props["effort"], props["steps"], props["reached"]) == (path.path.effort, path.path.steps, path.path.reached)
+        assert props["point_time"] == (3.0 * np.arange(len(path.points))).tolist()
     assert doc["features"][1]["properties"]["effort_ratio"] is None
 
 
@@ -91,9 +97,9 @@ def test_geographic_geojson_is_lonlat() -> None:
     jsonschema.validate(doc, RFC7946_LINESTRINGS)
     for feature, path in zip(doc["features"], GEOGRAPHIC, strict=True):
         jsonschema.validate(feature["geometry"]["coordinates"], {"type": "array", "items": LONLAT})
-        assert feature["geometry"]["coordinates"] == path.extra["lonlat"]  # exact round trip
+        assert feature["geometry"]["coordinates"] == path.public["lonlat"]  # exact round trip
         assert (feature["properties"]["crs"], feature["properties"]["units"]) == ("OGC:CRS84", "degree")
-        assert feature["properties"]["start"] == path.extra["lonlat"][0]
+        assert feature["properties"]["start"] == path.public["lonlat"][0]
 
 
 def test_geojson_of_a_route_that_never_moved_is_still_a_linestring() -> None:
@@ -112,9 +118,9 @@ def test_gpx_parses_back_with_the_same_coordinates() -> None:
     assert len(routes) == len(GEOGRAPHIC)
     for rte, path in zip(routes, GEOGRAPHIC, strict=True):
         points = [[float(p.get("lon", "nan")), float(p.get("lat", "nan"))] for p in rte.findall("g:rtept", ns)]
-        assert points == path.extra["lonlat"]
+        assert points == path.public["lonlat"]
         assert rte.findtext("g:type", namespaces=ns) == "dueling_dqn"
-        assert f"effort {path.effort:.3f}" in (rte.findtext("g:desc", namespaces=ns) or "")
+        assert f"effort {path.path.effort:.3f}" in (rte.findtext("g:desc", namespaces=ns) or "")
         # GPX 1.1's sequence: metadata children first, every rtept last.
         tags = [child.tag.split("}")[1] for child in rte]
         assert tags[: tags.index("rtept")] == ["name", "desc", "src", "number", "type"]
@@ -140,7 +146,7 @@ def test_gpx_and_forced_lonlat_need_geographic_routes() -> None:
 def test_json_is_the_path_dicts() -> None:
     content, media_type = render_routes(METRIC, "json")
     assert media_type == MEDIA_TYPES[RouteFormat.JSON] == "application/json"
-    assert json.loads(content) == [json.loads(json.dumps(p.to_dict())) for p in METRIC]
+    assert json.loads(content) == [json.loads(json.dumps(p.public)) for p in METRIC]
 
 
 SCENARIO = {
@@ -176,7 +182,7 @@ def test_planner_routes_on_a_geographic_field_round_trip_through_gpx_and_geojson
     u = np.full((y.size, x.size), 0.3)  # a uniform eastward current
     flow = GriddedField(x, y, u, np.zeros_like(u), geo=frame)
     world = World(flow, (30e3, 20e3), Vessel(step_length=3e3))
-    paths = with_lonlat(Planner(world).routes(np.array([[-30e3, -20e3], [-30e3, 20e3]])), flow)
+    paths = build_routes(Planner(world).routes(np.array([[-30e3, -20e3], [-30e3, 20e3]])), world, planned=True)
     expected = [frame.to_lonlat(p.points) for p in paths]
     doc = json.loads(render_routes(paths, "geojson", "planner")[0])
     jsonschema.validate(doc, RFC7946_LINESTRINGS)

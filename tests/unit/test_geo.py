@@ -9,10 +9,11 @@ import pytest
 
 from app.domain.errors import InvalidInput
 from app.domain.fields import GriddedField
-from app.domain.geo import BBox, geojson_obstacles, lonlat_to_xy, parse_bbox, resolve_geographic_keys, with_lonlat, xy_to_lonlat
+from app.domain.geo import BBox, geojson_obstacles, lonlat_to_xy, parse_bbox, resolve_geographic_keys, xy_to_lonlat
 from app.domain.navigation.paths import PathResult
 from app.domain.navigation.vessel import Vessel
 from app.domain.navigation.world import World
+from app.domain.routes import build_route
 
 SQUARE = [[-45.2, -27.2], [-45.0, -27.2], [-45.0, -27.0], [-45.2, -27.0], [-45.2, -27.2]]
 
@@ -105,18 +106,17 @@ def test_geojson_obstacle_blocks_in_the_world() -> None:
     world.check_free("start", box.frame.to_xy(np.array([[-45.5, -27.5]]))[0])
 
 
-def test_with_lonlat_adds_points_only_for_geographic_fields() -> None:
+def test_route_values_carry_lonlat_only_on_geographic_fields() -> None:
     box = BBox(-46, -28, -44, -26)
     field = _geo_field(box)
     points = box.frame.to_xy(np.array([[-45.5, -27.5], [-45.0, -27.0]]))
     path = PathResult((float(points[0, 0]), float(points[0, 1])), True, 1, 1.0, 1.0, 1.0, points)
-    (out,) = with_lonlat([path], field)
-    d = out.to_dict()
+    d = build_route(path, World(field, tuple(points[1]), Vessel(step_length=5_000.0))).public  # type: ignore[arg-type]
     np.testing.assert_allclose(d["lonlat"], [[-45.5, -27.5], [-45.0, -27.0]], atol=1e-6)
     np.testing.assert_allclose(d["start_lonlat"], [-45.5, -27.5], atol=1e-6)
     metric = GriddedField(np.arange(3.0), np.arange(3.0), np.zeros((3, 3)), np.zeros((3, 3)))
     plain = PathResult((0.0, 0.0), True, 0, 0.0, 0.0, 0.0, np.zeros((1, 2)))
-    assert "lonlat" not in with_lonlat([plain], metric)[0].to_dict()
+    assert "lonlat" not in build_route(plain, World(metric, (1.0, 1.0), Vessel(step_length=0.5))).public
 
 
 def test_resolve_geographic_keys() -> None:

@@ -97,6 +97,7 @@ async def job_paths(job_id: str, body: PathsRequest, routes: RoutesDep, request:
 @router.post("/{job_id}/evaluations", response_model=EvaluationOut)
 def evaluate(job_id: str, body: EvaluationRequest, routes: RoutesDep) -> Any:
     """Zero-shot: the frozen policy on the field with one vortex moved (paper Exp 3/4)."""
-    paths, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts, body.starts_lonlat)
+    routed, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts, body.starts_lonlat)
+    paths = [r.public for r in routed]
     require_finite(paths)
     return {"units": UNITS, "paths": paths, "field": field}

@@ -1,0 +1,113 @@
+"""One route, one answer: the real CLI and a real server give equal route objects (same keys, same
+numbers) for the same field, goal, start and departure, and GPX with each point's time from both."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from collections.abc import Iterator
+from datetime import datetime
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from app.cli import main
+from app.domain.export import GPX_NS
+from tests.integration.real_fields import in_process_server
+from tests.unit.currents_files import write_currents
+
+BOX = [-45.5, -27.5, -44.5, -27.0]
+WINDOW = ("2024-03-01T10:00:00Z", "2024-03-01T12:00:00Z")
+GOAL = [-44.7, -27.1]
+START = [-45.3, -27.4]
+DEPARTURE = "2024-03-01T10:30:00Z"
+
+
+def flowroute(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "app.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A CMEMS-structured file (three hourly snapshots, one land node) and a scenario on it."""
+    folder = tmp_path_factory.mktemp("one-route")
+    data = write_currents(folder / "currents.nc", land=[(-45.0, -27.25)])
+    scenario = {
+        "name": "one-route",
+        "field": {"netcdf": data.name, "bbox": BOX, "time": list(WINDOW)},
+        "vessel": {"speed": 1.0, "step_length": 3000.0},
+        "goal_lonlat": GOAL,
+    }
+    path = folder / "scenario.json"
+    path.write_text(json.dumps(scenario))
+    return data, path
+
+
+@pytest.fixture(scope="module")
+def api(files: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[httpx.Client, str]]:
+    db = tmp_path_factory.mktemp("one-route-db") / "flowroute.db"
+    with in_process_server(database_url=f"sqlite:///{db}") as url, httpx.Client(base_url=url, timeout=120) as client:
+        form = {"source": "netcdf", "bbox": ",".join(map(str, BOX)), "time_start": WINDOW[0], "time_end": WINDOW[1]}
+        made = client.post("/v1/fields", files={"file": ("currents.nc", files[0].read_bytes(), "application/x-netcdf")}, data=form)
+        assert made.status_code == 201, made.text
+        yield client, made.json()["id"]
+
+
+def gpx_times(text: str) -> list[datetime]:
+    root = ET.fromstring(text)
+    return [datetime.fromisoformat(t.text or "") for t in root.iter(f"{{{GPX_NS}}}time")]
+
+
+@pytest.mark.parametrize("strategy", ["timed", "static"])
+def test_cli_and_api_give_equal_routes(
+    files: tuple[Path, Path], api: tuple[httpx.Client, str], strategy: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The console script as a process once (timed); its ``main`` in this process for the rest (start-up is the slow part)."""
+    client, field_id = api
+    body = {
+        "goal_lonlat": GOAL,
+        "starts_lonlat": [START],
+        "vessel": {"speed": 1.0, "step_length": 3000.0},
+        "departure": DEPARTURE,
+        "strategy": strategy,
+    }
+    answer = client.post(f"/v1/fields/{field_id}/plan", json=body)
+    assert answer.status_code == 200, answer.text
+    (served,) = answer.json()["paths"]
+    cli = ("plan", str(files[1]), f"--start={START[0]},{START[1]}", "--departure", DEPARTURE, "--strategy", strategy)
+    if strategy == "timed":
+        run = flowroute(*cli, "--json")
+        assert run.returncode == 0, run.stderr
+        output = run.stdout
+    else:
+        assert main([*cli, "--json"]) == 0
+        output = capsys.readouterr().out
+    (printed,) = json.loads(output)
+    assert printed.keys() == served.keys()
+    assert printed == served
+    # The route's own clock, checked independently: each point's time is the previous one's plus the leg's
+    # ground length over the speed (the vessel's 1 m/s; the kernels' scale-aware length, so within 0.5 %).
+    lonlat = np.asarray(served["lonlat"])
+    legs = haversine(lonlat[:-1], lonlat[1:])
+    np.testing.assert_allclose(np.diff(served["point_time"]), legs / 1.0, rtol=5e-3, atol=0.01)
+    assert served["lonlat"][0] == pytest.approx(START, abs=1e-6) and served["strategy"] == strategy
+    assert sum(served["step_effort"]) == pytest.approx(served["effort"], rel=1e-6)
+    if strategy == "timed":  # GPX from both: the same points, each with its time, rising from the departure
+        by_api = client.post(f"/v1/fields/{field_id}/plan?format=gpx", json=body)
+        assert by_api.status_code == 200 and main([*cli, "--format", "gpx"]) == 0
+        assert capsys.readouterr().out == by_api.text
+        times = gpx_times(by_api.text)
+        assert len(times) == len(served["points"]) and times[0].isoformat() == "2024-03-01T10:30:00+00:00"
+        assert all(b > a for a, b in itertools.pairwise(times))
+
+
+def haversine(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Great-circle metres between lon/lat rows (the WGS 84 mean radius: within 0.2 % of the ellipsoid here)."""
+    lon1, lat1, lon2, lat2 = (np.deg2rad(v) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
+    h = np.sin((lat2 - lat1) / 2) ** 2 + np.cos(lat1) * np.cos(lat2) * np.sin((lon2 - lon1) / 2) ** 2
+    return np.asarray(2 * 6_371_008.8 * np.arcsin(np.sqrt(h)))
