@@ -13,10 +13,11 @@ import re
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 from sqlalchemy import exc as sa_exc
 
+from app.api.client_gone import CLIENT_CLOSED, ClientGone
 from app.domain.cmems_errors import TIMEOUT, ServiceUnavailable
 from app.domain.errors import InvalidInput
 from app.services.errors import Conflict, NotFound
@@ -134,8 +135,14 @@ def unstorable_response(request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse(status_code=422, content={"detail": detail})
 
 
+def client_gone_response(request: Request, exc: Exception) -> Response:
+    """The client hung up and its work was stopped: an empty 499 (logged; nobody reads it)."""
+    return Response(status_code=CLIENT_CLOSED)
+
+
 def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, validation_response)
+    app.add_exception_handler(ClientGone, client_gone_response)
     app.add_exception_handler(InvalidInput, invalid_input_response)
     app.add_exception_handler(NotFound, not_found_response)
     app.add_exception_handler(Conflict, conflict_response)

@@ -2,7 +2,7 @@
 
 FlowRouteError
 ├── InvalidInput      a user-supplied value is unusable; names the field and the reason
-├── Cancelled         a training run was stopped by its progress callback
+├── Cancelled         a training run was stopped by its progress callback, or route work by its cancel flag
 └── Interrupted       a training run stopped on SIGTERM (after saving its checkpoint, if it has a store)
 """
 
@@ -26,7 +26,7 @@ class InvalidInput(FlowRouteError):
 
 
 class Cancelled(FlowRouteError):
-    """Training was cancelled through its callback before it finished."""
+    """Training was cancelled through its callback, or route work through its ``CancelFlag``, before it finished."""
 
 
 class Interrupted(FlowRouteError):

@@ -14,10 +14,12 @@ from sqlalchemy.orm import Session
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
+from app.api.client_gone import unless_client_gone
 from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
 from app.api.errors import ServiceDown
 from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, route_document
 from app.api.middleware import MULTIPART_TYPE, media_type
+from app.domain.algorithms.cancel import CancelFlag
 from app.domain.errors import InvalidInput
 from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.fields import FieldCreate, FieldPublic, GridOut, PlanRequest
@@ -180,10 +182,15 @@ def get_grid(
 
 
 @router.post("/{field_id}/plan", response_model=PathsOut, responses=ROUTE_DOCUMENTS)
-def plan(
+async def plan(
     field_id: str, body: PlanRequest, session: SessionDep, routes: RoutesDep, settings: SettingsDep, request: Request, format_: FormatQuery = None
 ) -> Any:
-    """The full-knowledge planner's minimum-effort routes (effort_ratio 1), no training needed; JSON, GeoJSON or GPX."""
+    """The full-knowledge planner's minimum-effort routes (effort_ratio 1), no training needed; JSON, GeoJSON or GPX.
+    Runs on the thread pool, and stops if the client hangs up first."""
     fmt = negotiate(request, format_)
-    check_obstacles(settings, body.obstacles)
-    return route_document(routes.field_plan(session, field_id, body), fmt, "planner", {"strategy": body.strategy})
+
+    def answer(cancel: CancelFlag) -> Any:
+        check_obstacles(settings, body.obstacles)
+        return route_document(routes.field_plan(session, field_id, body, cancel), fmt, "planner", {"strategy": body.strategy})
+
+    return await unless_client_gone(request, answer, f"POST /plan on field {field_id}")

@@ -5,10 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 from fastapi import APIRouter, Query, Request, Response, status
-from fastapi.concurrency import run_in_threadpool
 
+from app.api.client_gone import unless_client_gone
 from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
 from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, require_finite, route_document
+from app.domain.algorithms.cancel import CancelFlag
 from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.jobs import CurveOut, JobCreate, JobPublic
 from app.schemas.paths import UNITS, EvaluationOut, EvaluationRequest, PathsOut, PathsRequest
@@ -85,19 +86,22 @@ async def job_paths(job_id: str, body: PathsRequest, routes: RoutesDep, request:
     """
     fmt = negotiate(request, format_)
 
-    def answer() -> Response:
-        paths, algorithm = routes.job_paths(job_id, body.starts, body.starts_lonlat, body.departure, body.strategy)
+    def answer(cancel: CancelFlag | None = None) -> Response:
+        paths, algorithm = routes.job_paths(job_id, body.starts, body.starts_lonlat, body.departure, body.strategy, cancel)
         return route_document(paths, fmt, algorithm, {"strategy": body.strategy})
 
     if routes.is_warm(job_id, len(body.starts or body.starts_lonlat or ()), INLINE_POINTS):
         return answer()
-    return await run_in_threadpool(answer)
+    return await unless_client_gone(request, answer, f"POST /paths of job {job_id}")
 
 
 @router.post("/{job_id}/evaluations", response_model=EvaluationOut)
-def evaluate(job_id: str, body: EvaluationRequest, routes: RoutesDep) -> Any:
-    """Zero-shot: the frozen policy on the field with one vortex moved (paper Exp 3/4)."""
-    routed, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts, body.starts_lonlat)
-    paths = [r.public for r in routed]
-    require_finite(paths)
-    return {"units": UNITS, "paths": paths, "field": field}
+async def evaluate(job_id: str, body: EvaluationRequest, routes: RoutesDep, request: Request) -> Any:
+    """Zero-shot: the frozen policy on the field with one vortex moved (paper Exp 3/4); stops if the client hangs up."""
+
+    def answer(cancel: CancelFlag) -> Any:
+        paths, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts, body.starts_lonlat, cancel)
+        require_finite(paths)
+        return {"units": UNITS, "paths": paths, "field": field}
+
+    return await unless_client_gone(request, answer, f"POST /evaluations of job {job_id}")

@@ -3,7 +3,8 @@
 - ``static``: plan on the snapshot at departure and follow that route (what a single-forecast
   planner does);
 - ``replan``: every ``replan_every`` s, plan again from where the vessel is on the snapshot of
-  that moment and follow the new route (an operator with daily forecasts);
+  that moment and follow the new route (an operator with daily forecasts); every start moves in
+  step, so one snapshot's search serves them all and is dropped before the next;
 - ``timed``: the time-dependent planner (``TimedPlanner``), the yardstick.
 
 On a static field the three coincide up to lattice details.
@@ -15,6 +16,7 @@ import math
 
 import numpy as np
 
+from app.domain.algorithms.cancel import CancelFlag
 from app.domain.algorithms.planner import Planner, PlannerConfig
 from app.domain.algorithms.timed import TimedConfig, TimedPlanner
 from app.domain.errors import Choice, InvalidInput
@@ -64,7 +66,10 @@ def scored(world: World, start: FloatArray, points: FloatArray, departure: float
 
 
 class StrategyPlanner:
-    """Routes by one ``Strategy`` for given departures; the planners are built once per snapshot time."""
+    """Routes by one ``Strategy`` for given departures; the last snapshot's planner is kept (a replan's are not).
+
+    ``max_replans`` bounds a ``replan`` route's plans (default: ``work.replans``, what the work estimate
+    counted); a route that needs more stops there, not reached."""
 
     def __init__(
         self,
@@ -73,6 +78,7 @@ class StrategyPlanner:
         replan_every: float = DEFAULT_REPLAN_EVERY,
         planner_config: PlannerConfig | None = None,
         timed_config: TimedConfig | None = None,
+        max_replans: int | None = None,
     ) -> None:
         if not (math.isfinite(replan_every) and replan_every > 0):
             raise InvalidInput("replan_every", "must be a positive number of seconds")
@@ -81,53 +87,84 @@ class StrategyPlanner:
         self.replan_every = replan_every
         self.planner_config = planner_config
         self.timed_config = timed_config
-        self._planners: dict[float, Planner] = {}
+        self.max_replans = max_replans if max_replans is not None else replan_count(world, replan_every)[0]
+        self._snapshot: tuple[float, Planner] | None = None
         self._timed: TimedPlanner | None = None
 
     def snapshot_planner(self, t: float) -> Planner:
-        """The static planner on the field frozen at ``t`` (one for a static field)."""
+        """The static planner on the field frozen at ``t`` (one for a static field); only the last one is kept."""
         key = 0.0 if self.world.flow.is_static else float(t)
-        if key not in self._planners:
-            self._planners[key] = Planner(self.world.snapshot(t), self.planner_config)
-        return self._planners[key]
+        if self._snapshot is None or self._snapshot[0] != key:
+            self._snapshot = None  # free the old search before building the next
+            self._snapshot = (key, Planner(self.world.snapshot(t), self.planner_config))
+        return self._snapshot[1]
 
-    def route(self, start: FloatArray, departure: float | None = None) -> PathResult:
-        start = np.asarray(start, dtype=np.float64)
+    def route(self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> PathResult:
+        return self.routes(np.asarray(start, dtype=np.float64)[None], departure, cancel)[0]
+
+    def routes(self, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> list[PathResult]:
+        """Every start's route leaving at ``departure``; ``Cancelled`` once ``cancel`` is set."""
+        starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
+        cancel = cancel or CancelFlag()
         t0 = self.world.departure_or_default(departure)
         if self.strategy is Strategy.TIMED:
             if self._timed is None:
                 self._timed = TimedPlanner(self.world, self.timed_config)
-            return self._timed.route(start, t0)
+            return self._timed.routes(starts, t0, cancel)
         if self.strategy is Strategy.STATIC:
-            plan = self.snapshot_planner(t0).route(start)
-            return scored(self.world, start, plan.points, t0, plan.reached)
-        return self._replan(start, t0)
+            planner = self.snapshot_planner(t0)
+            out = []
+            for start in starts:
+                cancel.check()
+                plan = planner.route(start)
+                out.append(scored(self.world, start, plan.points, t0, plan.reached))
+            return out
+        return self._replan(starts, t0, cancel)
 
-    def _replan(self, start: FloatArray, t0: float) -> PathResult:
+    def _replan(self, starts: FloatArray, t0: float, cancel: CancelFlag) -> list[PathResult]:
+        """Every start in step: at each re-plan time one snapshot search, each start's route from where it is now."""
         leg = self.world.vessel.speed * self.replan_every
-        points = start[None].copy()
+        goal = np.asarray(self.world.goal, dtype=np.float64)
+        traces = [start[None].copy() for start in starts]
+        done: dict[int, PathResult] = {}
         now = t0
-        for _ in range(10_000):
-            plan = self.snapshot_planner(now).route(points[-1])
-            if not plan.reached:
-                return scored(self.world, start, points, t0, False)
-            if len(plan.points) == 1:  # within the goal disc: finish at the goal point like every planned route
-                goal = np.asarray(self.world.goal, dtype=np.float64)
-                return scored(self.world, start, np.vstack([points, goal]) if np.any(points[-1] != goal) else points, t0, True)
-            if self.world.flow.is_static:
-                return scored(self.world, start, np.vstack([points, plan.points[1:]]), t0, True)
-            head, last = cut_polyline(plan.points, leg, self.world.ground_lengths(plan.points))
-            points = np.vstack([points, head[1:]])
-            if last:
-                return scored(self.world, start, points, t0, True)
+        for _ in range(self.max_replans):
+            active = [i for i in range(len(starts)) if i not in done]
+            if not active:
+                break
+            planner = self.snapshot_planner(now)
+            for i in active:
+                cancel.check()
+                points = traces[i]
+                plan = planner.route(points[-1])
+                if not plan.reached:
+                    done[i] = scored(self.world, starts[i], points, t0, False)
+                elif len(plan.points) == 1:  # within the goal disc: finish at the goal point like every planned route
+                    done[i] = scored(self.world, starts[i], np.vstack([points, goal]) if np.any(points[-1] != goal) else points, t0, True)
+                elif self.world.flow.is_static:
+                    done[i] = scored(self.world, starts[i], np.vstack([points, plan.points[1:]]), t0, True)
+                else:
+                    head, last = cut_polyline(plan.points, leg, self.world.ground_lengths(plan.points))
+                    traces[i] = np.vstack([points, head[1:]])
+                    if last:
+                        done[i] = scored(self.world, starts[i], traces[i], t0, True)
             now += self.replan_every
-        return scored(self.world, start, points, t0, False)
-
-    def routes(self, starts: FloatArray, departure: float | None = None) -> list[PathResult]:
-        return [self.route(s, departure) for s in np.atleast_2d(starts)]
+        self._snapshot = None  # a replan's searches are not kept
+        return [done.get(i) or scored(self.world, starts[i], traces[i], t0, False) for i in range(len(starts))]
 
 
-def reference_routes(world: World, starts: FloatArray, departure: float | None = None) -> list[PathResult]:
+def replan_count(world: World, replan_every: float = DEFAULT_REPLAN_EVERY) -> tuple[int, float]:
+    """Plans a ``replan`` route may need, and the route length (ground m) that count covers: a route at
+    most the box's perimeter long, at the vessel's slowest speed, one plan per ``replan_every`` s."""
+    b = world.bounds
+    perimeter = 2.0 * (b.width + b.height) / world.scale_range[0]  # ground m (a frame metre is 1/k of one, k >= k_min)
+    slowest = min(getattr(world.vessel, "speed_set", None) or (world.vessel.speed,))
+    return max(1, math.ceil(perimeter / (slowest * replan_every))), perimeter
+
+
+def reference_routes(
+    world: World, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None
+) -> list[PathResult]:
     """The yardstick of every ``effort_ratio``: the time-dependent planner's routes.
 
     On a static field its answers are the static planner's (tests), so the static planner's
@@ -136,7 +173,7 @@ def reference_routes(world: World, starts: FloatArray, departure: float | None =
     if world.flow.is_static:
         t0 = world.departure_or_default(departure)
         return [scored_plan(world, p, t0) for p in Planner(world).routes(starts)]
-    return TimedPlanner(world).routes(starts, departure)
+    return TimedPlanner(world).routes(starts, departure, cancel)
 
 
 def scored_plan(world: World, plan: PathResult, departure: float) -> PathResult:
@@ -147,11 +184,14 @@ def scored_plan(world: World, plan: PathResult, departure: float) -> PathResult:
     return plan
 
 
-def plan_routes(world: World, starts: FloatArray, strategy: Strategy, departure: float | None = None) -> list[PathResult]:
-    """``strategy``'s routes, with ``effort_ratio`` relative to the time-dependent planner's."""
+def plan_routes(
+    world: World, starts: FloatArray, strategy: Strategy, departure: float | None = None, cancel: CancelFlag | None = None
+) -> list[PathResult]:
+    """``strategy``'s routes, with ``effort_ratio`` relative to the time-dependent planner's (its work:
+    ``work.strategy_work``); ``Cancelled`` once ``cancel`` is set."""
     if strategy is Strategy.TIMED or world.flow.is_static:
-        return reference_routes(world, starts, departure)
-    paths = StrategyPlanner(world, strategy).routes(starts, departure)
-    for path, ref in zip(paths, reference_routes(world, starts, departure), strict=True):
+        return reference_routes(world, starts, departure, cancel)
+    paths = StrategyPlanner(world, strategy).routes(starts, departure, cancel)
+    for path, ref in zip(paths, reference_routes(world, starts, departure, cancel), strict=True):
         path.effort_ratio = path.effort / ref.effort if path.reached and ref.reached and ref.effort > 0 else None
     return paths

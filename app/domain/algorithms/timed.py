@@ -24,14 +24,20 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from app.domain.algorithms.cancel import CancelFlag
 from app.domain.algorithms.planner import MAX_NODES, lattice_offsets
-from app.domain.errors import InvalidInput
+from app.domain.errors import Cancelled, InvalidInput
 from app.domain.fields.base import FloatArray
 from app.domain.navigation import kernels as k
 from app.domain.navigation.paths import PathResult, is_geographic
 from app.domain.navigation.world import World
 
 EDGE_UNKNOWN, EDGE_FREE, EDGE_BLOCKED = 0, 1, 2
+SEARCH_DONE, SEARCH_FULL, SEARCH_CANCELLED = 0, 1, 2
+LABEL_BYTES = 40
+"""Memory of one label: node, time and parent (8 bytes each) and its heap slot (key and value)."""
+CANCEL_EVERY = 4096
+"""Expansions between two looks at the cancel flag."""
 
 
 # --- a binary min-heap of (effort, label) pairs: labels are many per node, so no decrease-key ---
@@ -83,12 +89,14 @@ def _grow(a, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels):  # type: ignore[no-untyped-def]
+def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels, cancel):  # type: ignore[no-untyped-def]
     """Forward search from (sx, sy) leaving at ``t_dep``.
 
     Returns (chain of lattice nodes from the entry to the last node before the goal, effort,
-    arrival time, labels expanded); an empty chain when the goal is unreachable (or the label
-    budget ran out). ``edges`` (n_nodes * n_offsets,) caches each edge's collision test.
+    arrival time, labels expanded, labels stored, status); an empty chain when the goal is
+    unreachable, or when the search stopped: status ``SEARCH_FULL`` (the label store holds at
+    most ``max_labels``: its arrays never grow past it) or ``SEARCH_CANCELLED`` (``cancel[0]`` set).
+    ``edges`` (n_nodes * n_offsets,) caches each edge's collision test.
     """
     speed = w.params[k.P_SPEED]
     n_nodes = nx * ny
@@ -97,11 +105,11 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
     count = np.zeros(n_nodes, dtype=np.int64)  # labels expanded per node (at most ``front``)
     pend_e = np.full(n_nodes, np.inf)  # the cheapest label pushed per node, effort and time
     pend_t = np.full(n_nodes, np.inf)
-    cap = 1 << 16
+    cap = min(1 << 16, max_labels)
     l_node = np.empty(cap, dtype=np.int64)
     l_time = np.empty(cap)
     l_parent = np.empty(cap, dtype=np.int64)
-    hcap = 1 << 18
+    hcap = min(1 << 18, max_labels)
     hk = np.empty(hcap)
     hv = np.empty(hcap, dtype=np.int64)
     size = 0
@@ -119,16 +127,18 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             length = math.hypot(x - sx, y - sy)
             if k.segment_blocked(w, sx, sy, x, y, max(1, math.ceil(length / coll_spacing))):
                 continue
+            if n_labels >= max_labels:
+                return np.empty(0, dtype=np.int64), np.inf, np.inf, 0, n_labels, SEARCH_FULL
             if n_labels >= l_node.shape[0]:
-                l_node = _grow(l_node, 2 * n_labels)
-                l_time = _grow(l_time, 2 * n_labels)
-                l_parent = _grow(l_parent, 2 * n_labels)
+                l_node = _grow(l_node, min(2 * n_labels, max_labels))
+                l_time = _grow(l_time, min(2 * n_labels, max_labels))
+                l_parent = _grow(l_parent, min(2 * n_labels, max_labels))
             l_node[n_labels] = n
             l_time[n_labels] = t_dep + k.ground_length(w, sy, y, length) / speed
             l_parent[n_labels] = -1
             if size >= hk.shape[0]:
-                hk = _grow(hk, 2 * size)
-                hv = _grow(hv, 2 * size)
+                hk = _grow(hk, min(2 * size, max_labels))
+                hv = _grow(hv, min(2 * size, max_labels))
             size = _heap_push(hk, hv, size, k.segment_effort(w, sx, sy, x, y, t_dep), n_labels)
             n_labels += 1
     expanded = 0
@@ -147,21 +157,23 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             for m in range(chain_len - 1, -1, -1):
                 chain[m] = l_node[p]
                 p = l_parent[p]
-            return chain, d, tu, expanded
+            return chain, d, tu, expanded, n_labels, SEARCH_DONE
         if tu >= earliest[u] - tol or count[u] >= front:
             continue  # a cheaper label here was expanded, arriving about as early or earlier
         earliest[u] = tu
         count[u] += 1
         expanded += 1
-        if n_labels + n_off + 1 >= max_labels:
-            break
+        if expanded % CANCEL_EVERY == 0 and cancel[0]:
+            return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_CANCELLED
+        if n_labels + n_off + 1 > max_labels:
+            return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_FULL
         if n_labels + n_off + 1 >= l_node.shape[0]:
-            l_node = _grow(l_node, 2 * l_node.shape[0])
-            l_time = _grow(l_time, 2 * l_time.shape[0])
-            l_parent = _grow(l_parent, 2 * l_parent.shape[0])
+            l_node = _grow(l_node, min(2 * l_node.shape[0], max_labels))
+            l_time = _grow(l_time, min(2 * l_time.shape[0], max_labels))
+            l_parent = _grow(l_parent, min(2 * l_parent.shape[0], max_labels))
         if size + n_off + 1 >= hk.shape[0]:
-            hk = _grow(hk, 2 * hk.shape[0])
-            hv = _grow(hv, 2 * hv.shape[0])
+            hk = _grow(hk, min(2 * hk.shape[0], max_labels))
+            hv = _grow(hv, min(2 * hv.shape[0], max_labels))
         ui = u % nx
         uj = u // nx
         ux = x0 + ui * h
@@ -203,19 +215,30 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             l_parent[n_labels] = lab
             size = _heap_push(hk, hv, size, c, n_labels)
             n_labels += 1
-    return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded
+    return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_DONE
 
 
 @dataclass(frozen=True)
 class TimedConfig:
     """Lattice as the static planner's; ``time_tolerance`` in lattice-cell crossing times (0: a full
-    Pareto search), at most ``front`` labels expanded per node (the cheapest)."""
+    Pareto search), at most ``front`` labels expanded per node (the cheapest); at most ``max_labels``
+    labels stored by one search (``LABEL_BYTES`` each: 6M is 240 MB), past which it stops with an error."""
 
     cell_fraction: float = 1.0 / 6.0
     reach: int = 3
     time_tolerance: float = 0.2
     front: int = 6
-    max_labels: int = 40_000_000
+    max_labels: int = 6_000_000
+
+
+def timed_lattice(world: World, config: TimedConfig) -> tuple[float, int, int]:
+    """The search lattice's cell (frame m) and node counts, without allocating it (work estimates use it)."""
+    b = world.bounds
+    # Frame metres: at most the fraction of a step on the ground wherever k is least (SPEC 4).
+    h = world.vessel.step_length * min(config.cell_fraction, 0.25) * world.scale_range[0]
+    if (b.width / h + 1) * (b.height / h + 1) > MAX_NODES:
+        h = math.sqrt(b.width * b.height / MAX_NODES)
+    return h, math.floor(b.width / h) + 1, math.floor(b.height / h) + 1
 
 
 class TimedPlanner:
@@ -225,13 +248,8 @@ class TimedPlanner:
         self.world = world
         self.config = config or TimedConfig()
         b = world.bounds
-        # Frame metres: at most the fraction of a step on the ground wherever k is least (SPEC 4).
-        h = world.vessel.step_length * min(self.config.cell_fraction, 0.25) * world.scale_range[0]
-        if (b.width / h + 1) * (b.height / h + 1) > MAX_NODES:
-            h = math.sqrt(b.width * b.height / MAX_NODES)
-        self.cell = h
-        self.nx = math.floor(b.width / h) + 1
-        self.ny = math.floor(b.height / h) + 1
+        self.cell, self.nx, self.ny = timed_lattice(world, self.config)
+        h = self.cell
         self.offsets = lattice_offsets(self.config.reach)
         gx, gy = np.meshgrid(b.x_min + np.arange(self.nx) * h, b.y_min + np.arange(self.ny) * h)
         nodes = np.column_stack([gx.ravel(), gy.ravel()])
@@ -243,9 +261,13 @@ class TimedPlanner:
         self.near_goal = near
         self.edges = np.zeros(len(nodes) * len(self.offsets), dtype=np.int8)
         self.last_expanded = 0
+        self.last_stored = 0
 
-    def route(self, start: FloatArray, departure: float | None = None) -> PathResult:
-        """The minimum-effort route from ``start`` (2,) m leaving at ``departure`` s (default: the field's first time)."""
+    def route(self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> PathResult:
+        """The minimum-effort route from ``start`` (2,) m leaving at ``departure`` s (default: the field's first time).
+
+        Raises ``Cancelled`` once ``cancel`` is set, and ``InvalidInput`` (``vessel.step_length``) when the
+        search would store more than ``max_labels`` labels."""
         start = np.asarray(start, dtype=np.float64)
         w = self.world
         t0 = w.departure_or_default(departure)
@@ -255,12 +277,22 @@ class TimedPlanner:
             return PathResult(s, True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0, departure=t0, geographic=geographic)
         b = w.bounds
         tol = self.config.time_tolerance * self.cell / w.vessel.speed
-        chain, effort, arrival, expanded = _timed_search(
+        chain, effort, arrival, expanded, stored, status = _timed_search(
             w.arrays, b.x_min, b.y_min, self.cell, self.nx, self.ny, self.offsets, self.free, self.edges,
             float(w.goal[0]), float(w.goal[1]), self.near_goal, s[0], s[1], t0, tol, self.config.front, w.collision_spacing,
-            self.config.max_labels,
+            self.config.max_labels, (cancel or CancelFlag()).flag,
         )  # fmt: skip
         self.last_expanded = int(expanded)
+        self.last_stored = int(stored)
+        if status == SEARCH_CANCELLED:
+            raise Cancelled("the route search was cancelled")
+        if status == SEARCH_FULL:
+            raise InvalidInput(
+                "vessel.step_length",
+                f"the time-dependent search stopped at its bound of {self.config.max_labels} labels "
+                f"({self.config.max_labels * LABEL_BYTES / 1e6:.0f} MB) on a {self.nx} x {self.ny} lattice; "
+                "use a longer step (a coarser lattice) or strategy static",
+            )
         if len(chain) == 0:
             return PathResult(s, False, 0, 0.0, 0.0, 0.0, start[None].copy(), None, departure=t0, geographic=geographic)
         nodes = np.column_stack([b.x_min + (chain % self.nx) * self.cell, b.y_min + (chain // self.nx) * self.cell])
@@ -282,8 +314,9 @@ class TimedPlanner:
             geographic=geographic,
         )
 
-    def routes(self, starts: FloatArray, departure: float | None = None) -> list[PathResult]:
-        return [self.route(s, departure) for s in np.atleast_2d(starts)]
+    def routes(self, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> list[PathResult]:
+        """One search per start (a forward search from each; the lattice and edge tests are shared)."""
+        return [self.route(s, departure, cancel) for s in np.atleast_2d(starts)]
 
 
 def check_window(window: tuple[float, float] | None) -> tuple[float, float] | None:
