@@ -20,14 +20,13 @@ from app.domain.algorithms.planner import Planner
 from app.domain.algorithms.policy import AnyPolicy, policy_from_bytes
 from app.domain.algorithms.strategies import Strategy, plan_routes, scored_plan
 from app.domain.algorithms.work import strategy_work
-from app.domain.data_span import data_span_public
 from app.domain.errors import InvalidInput
 from app.domain.experiments import Scenario, attach_effort_ratios, parse_departure, perturb_vortex
 from app.domain.fields.lamb import LambField
 from app.domain.fields.projection import GeoFrame
-from app.domain.geo import xy_to_lonlat
 from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.world import World
+from app.domain.routes import Route, build_route
 from app.schemas.fields import PlanRequest
 from app.services import heap
 from app.services.cache import BuildOnceLRU
@@ -58,10 +57,9 @@ def planner_bytes(planner: Planner) -> int:
     return 1000 + 13 * planner.nx * planner.ny
 
 
-def path_bytes(path: PathResult | dict[str, Any]) -> int:
+def path_bytes(path: PathResult | Route) -> int:
     """Estimated memory of a cached route (its points dominate)."""
-    points = path.points if isinstance(path, PathResult) else path["points"]
-    return 1000 + POINT_BYTES * len(points)
+    return 1000 + POINT_BYTES * len(path.points)
 
 
 @dataclass(frozen=True)
@@ -94,45 +92,9 @@ def world_spec_of(job: JobRecord) -> WorldSpec:
     )
 
 
-def iso_duration(seconds: float) -> str:
-    """ISO-8601 duration of a route: ``PT2M30S``, ``P3DT4H``."""
-    rest = max(float(seconds), 0.0)
-    days, rest = divmod(rest, 86400.0)
-    hours, rest = divmod(rest, 3600.0)
-    minutes, rest = divmod(rest, 60.0)
-    clock = (f"{int(hours)}H" if hours else "") + (f"{int(minutes)}M" if minutes else "")
-    clock += f"{rest:.6g}S" if rest or not (days or clock) else ""
-    return "P" + (f"{int(days)}D" if days else "") + ("T" + clock if clock else "")
-
-
-def _distance_text(metres: float, geographic: bool) -> str:
-    return f"{metres / 1000:.4g} km" if geographic or metres >= 10_000 else f"{metres:.4g} m"
-
-
-def route_public(path: PathResult, world: World, geo: GeoFrame | None, planned: bool = False) -> dict[str, Any]:
-    """A route as ``PathPublic`` (app/schemas/paths.py) says: units stated, per-step effort, lon/lat on
-    geographic fields, and for a route that did not arrive ``effort_ratio: null`` and the reason."""
-    out = path.to_dict()
-    points = np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
-    out["step_effort"] = np.round(world.step_efforts(points, path.departure), 6).tolist()
-    out["point_time"] = np.round(world.point_times(points, path.departure) - path.departure, 3).tolist()
-    out["duration"] = iso_duration(path.time)
-    end = points[-1] if len(points) else np.asarray(path.start, dtype=np.float64)
-    to_goal = float(world.ground_lengths(np.vstack([end, np.asarray(world.goal, dtype=np.float64)]))[0])
-    out["distance_to_goal"] = round(to_goal, 6)
-    out.update(data_span_public(world.flow))
-    if path.reached:
-        out["reason"] = None
-    else:  # effort_ratio is None already (attach_effort_ratios)
-        where = f"{_distance_text(to_goal, geo is not None)} from the goal"
-        out["reason"] = f"the planner found no free route; it stops {where}" if planned else f"max_steps ({world.max_steps}) reached at {where}"
-    if geo is not None:
-        out["distance_km"] = round(path.distance / 1000.0, 6)
-        out["distance_to_goal_km"] = round(to_goal / 1000.0, 6)
-        if len(points):
-            out["lonlat"] = np.round(xy_to_lonlat(geo, points), 6).tolist()
-        out["start_lonlat"] = np.round(xy_to_lonlat(geo, np.asarray([path.start], dtype=np.float64))[0], 6).tolist()
-    return out
+def route_public(path: PathResult, world: World, planned: bool = False, strategy: str | None = None) -> Route:
+    """A route as ``PathPublic`` (app/schemas/paths.py) says, as the one route value (``app.domain.routes``)."""
+    return build_route(path, world, planned, strategy)
 
 
 class RouteService:
@@ -148,7 +110,7 @@ class RouteService:
         self._planners: BuildOnceLRU[Planner] = BuildOnceLRU(settings.cache_size, planner_bytes, PLANNER_CACHE_BYTES)
         half = settings.route_cache_bytes // 2
         self._planned: BuildOnceLRU[PathResult] = BuildOnceLRU(RESULT_CACHE_SIZE, path_bytes, half)
-        self._rolled: BuildOnceLRU[dict[str, Any]] = BuildOnceLRU(RESULT_CACHE_SIZE, path_bytes, half)
+        self._rolled: BuildOnceLRU[Route] = BuildOnceLRU(RESULT_CACHE_SIZE, path_bytes, half)
 
     def job_context(self, job_id: str) -> JobContext:
         """The routing context of a succeeded job (404 unknown, 409 not succeeded)."""
@@ -238,13 +200,12 @@ class RouteService:
         planner_key: Any,
         world: World,
         policy: AnyPolicy,
-        geo: GeoFrame | None,
         starts: list[Start],
         departure: float | None = None,
         strategy: Strategy = Strategy.TIMED,
         cancel: CancelFlag | None = None,
         starts_key: str = "starts",
-    ) -> list[dict[str, Any]]:
+    ) -> list[Route]:
         check_route_points(self.max_route_points, len(starts), world.max_steps)
         key = (key, departure, strategy.value)
         missing = [s for s in dict.fromkeys(starts) if self._rolled.peek((key, s)) is None]
@@ -253,7 +214,7 @@ class RouteService:
             reference = self._planned_routes(planner_key, world, missing, departure, strategy, cancel, (starts_key, "strategy"))
             paths = attach_effort_ratios(rolled, reference)
             for start, path in zip(missing, paths, strict=True):
-                self._rolled.put((key, start), route_public(path, world, geo))
+                self._rolled.put((key, start), route_public(path, world))
         return [self._lookup(self._rolled, (key, s)) for s in starts]
 
     def job_paths(
@@ -264,7 +225,7 @@ class RouteService:
         departure: Any = None,
         strategy: str = Strategy.TIMED.value,
         cancel: CancelFlag | None = None,
-    ) -> tuple[list[dict[str, Any]], str]:
+    ) -> tuple[list[Route], str]:
         """Greedy routes of the job's policy from each start (m, or lon/lat) leaving at ``departure``, with
         effort_ratio vs the ``strategy`` planner's route (the time-dependent one by default), and the job's algorithm."""
         reference = Strategy.parse(strategy)
@@ -274,9 +235,9 @@ class RouteService:
         points = [(float(x), float(y)) for x, y in starts]
         t0 = None if departure is None else parse_departure(departure, ctx.world.flow)
         pkey = planner_key(ctx.field_id, ctx.spec)
-        return self._policy_routes(("job", ctx.job_id), pkey, ctx.world, ctx.policy, ctx.geo, points, t0, reference, cancel, where), ctx.algorithm
+        return self._policy_routes(("job", ctx.job_id), pkey, ctx.world, ctx.policy, points, t0, reference, cancel, where), ctx.algorithm
 
-    def field_plan(self, session: Session, field_id: str, body: PlanRequest, cancel: CancelFlag | None = None) -> list[dict[str, Any]]:
+    def field_plan(self, session: Session, field_id: str, body: PlanRequest, cancel: CancelFlag | None = None) -> list[Route]:
         """The planner's minimum-effort routes (effort_ratio 1) on a stored field."""
         problem = resolve_problem(session, resolve_field(session, field_id, None), body)  # its read ends before computing
         geo = geo_frame(problem.flow)
@@ -286,11 +247,11 @@ class RouteService:
         t0 = None if body.departure is None else parse_departure(body.departure, problem.flow)
         pkey = planner_key(field_id, problem.spec)
         routes = self._planned_routes(pkey, problem.world, points, t0, Strategy.parse(body.strategy), cancel, (where, "vessel.speed"))
-        return [route_public(p, problem.world, geo, planned=True) for p in routes]
+        return [route_public(p, problem.world, planned=True, strategy=body.strategy) for p in routes]
 
     def evaluate(
         self, job_id: str, move_vortex: int, percent: float, starts: Any, starts_lonlat: Any = None, cancel: CancelFlag | None = None
-    ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    ) -> tuple[list[Route], dict[str, Any]]:
         """Zero-shot: the job's frozen policy on its field with vortex ``move_vortex`` moved by ``percent`` %
         (from ``starts`` m, ``starts_lonlat``, or the field's default starts)."""
         ctx = self.job_context(job_id)
@@ -318,7 +279,7 @@ class RouteService:
         world = world_for(f"{ctx.field_id}:v{move_vortex}:{float(percent)!r}", moved, ctx.spec)
         check_starts(world, starts, self.max_starts, where, ctx.geo)
         points = [(float(x), float(y)) for x, y in starts]
-        paths = self._policy_routes(("eval", ctx.job_id, move_vortex, float(percent)), key, world, ctx.policy, ctx.geo, points, None, Strategy.TIMED, cancel, where)
+        paths = self._policy_routes(("eval", ctx.job_id, move_vortex, float(percent)), key, world, ctx.policy, points, None, Strategy.TIMED, cancel, where)
         field = {
             "source": "lamb",
             "bounds": moved.bounds.to_dict(),

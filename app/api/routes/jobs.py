@@ -100,7 +100,8 @@ async def evaluate(job_id: str, body: EvaluationRequest, routes: RoutesDep, requ
     """Zero-shot: the frozen policy on the field with one vortex moved (paper Exp 3/4); stops if the client hangs up."""
 
     def answer(cancel: CancelFlag) -> Any:
-        paths, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts, body.starts_lonlat, cancel)
+        routed, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts, body.starts_lonlat, cancel)
+        paths = [r.public for r in routed]
         require_finite(paths)
         return {"units": UNITS, "paths": paths, "field": field}
 
