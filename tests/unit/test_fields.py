@@ -53,6 +53,34 @@ def test_bilinear_sampling_is_exact_on_a_linear_field() -> None:
     assert np.allclose(compiled, expected, atol=1e-12)
 
 
+def test_uneven_rows_are_bilinear_between_their_own_northings() -> None:
+    """A geographic import keeps the data's latitude rows (uneven in the frame): the kernel bisects them,
+    and between two rows the flow is linear in y, as ``velocity`` says; peaks at nodes stay peaks."""
+    x = np.linspace(0.0, 20.0, 11)
+    y = np.cumsum(np.r_[0.0, np.linspace(1.0, 2.0, 9)])  # gaps growing 1 -> 2 m, like Mercator rows poleward
+    rng = np.random.default_rng(3)
+    u, v = rng.normal(size=(y.size, x.size)), rng.normal(size=(y.size, x.size))
+    field = GriddedField(x, y, u, v, workspace=Bounds(1.0, 19.0, 0.5, float(y[-1]) - 0.5))
+    assert not field.even_rows and field.bounds.x_min == 1.0 and field.bounds.y_max == y[-1] - 0.5
+    points = rng.uniform([0.0, y[0]], [20.0, y[-1]], (400, 2))
+    j = np.clip(np.searchsorted(y, points[:, 1], side="right") - 1, 0, y.size - 2)
+    i = np.clip(np.floor(points[:, 0] / 2.0).astype(int), 0, x.size - 2)
+    ty = (points[:, 1] - y[j]) / (y[j + 1] - y[j])
+    tx = points[:, 0] / 2.0 - i
+    expected = np.column_stack(
+        [
+            g[j, i] * (1 - tx) * (1 - ty) + g[j, i + 1] * tx * (1 - ty) + g[j + 1, i] * (1 - tx) * ty + g[j + 1, i + 1] * tx * ty
+            for g in (u, v)
+        ]
+    )
+    assert np.allclose(field.velocity(points), expected, atol=1e-12)
+    a = World(field, (10.0, 6.0), Vessel(step_length=1.0)).arrays
+    compiled = np.array([k.flow_at(a, px, py, 0.0) for px, py in points])
+    assert np.allclose(compiled, expected, atol=1e-12)
+    nodes = [(float(x[c]), float(y[r])) for r in (0, 4, 9) for c in (0, 5, 10)]
+    assert np.allclose([k.flow_at(a, px, py, 0.0) for px, py in nodes], [(u[r, c], v[r, c]) for r in (0, 4, 9) for c in (0, 5, 10)], atol=1e-12)
+
+
 def test_nan_cells_are_land_and_carry_no_flow() -> None:
     x = np.arange(0.0, 10.0)
     y = np.arange(0.0, 8.0)

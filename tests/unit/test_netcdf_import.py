@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from datetime import datetime
 from pathlib import Path
 
@@ -94,12 +95,15 @@ def test_undeclared_fill_value_is_land(tmp_path: Path) -> None:
     assert meta.max_speed < 2.0
 
 
-def test_box_off_the_grid_is_resampled_at_native_resolution(tmp_path: Path) -> None:
+def test_box_off_the_grid_keeps_the_native_nodes_around_it(tmp_path: Path) -> None:
     path = write_currents(tmp_path / "off.nc", times=("2024-03-01T10:00",))
     box = [-45.43, -27.41, -44.61, -27.02]
     field, meta = open_current_file(path, box)
-    lon_nodes = round((box[2] - box[0]) / STEP) + 1
-    assert meta.shape[1] == lon_nodes
+    # The native nodes covering the box, one beyond each side (no resampling); the workspace is the box.
+    lon_nodes = math.ceil((box[2] + 46.0) / STEP) - math.floor((box[0] + 46.0) / STEP) + 1
+    assert meta.shape[1] == lon_nodes == meta.native_shape[1]
+    corners = field.geo.to_lonlat(np.array([[field.bounds.x_min, field.bounds.y_min], [field.bounds.x_max, field.bounds.y_max]]))
+    assert np.allclose(corners, [box[:2], box[2:]], atol=1e-9)
     # Bilinear interpolation reproduces the linear truth between native nodes.
     _assert_truth(field)
     dx, dy = field.spacing
@@ -210,9 +214,9 @@ def test_shared_glorys_file() -> None:
     assert meta.dataset_id == "cmems_mod_glo_phy_my_0.083_P1D-m"
     assert meta.attributes["source"] == "MERCATOR GLORYS12V1"
     assert meta.land_fraction == pytest.approx(0.117, abs=0.002)
-    # 1.605 m/s at the native nodes; the frame's rows are evenly spaced in Mercator northing, so they fall
-    # up to a third of a row between native rows here, and the sharpest peak is interpolated down.
-    assert meta.max_speed == pytest.approx(1.506, abs=0.002)
+    # The native nodes' peak (1.605 m/s): the field keeps the data's rows (a copy resampled onto rows even in
+    # Mercator northing fell up to a third of a row between them and interpolated this peak down to 1.506).
+    assert meta.max_speed == pytest.approx(1.605, abs=0.002)
     # Land sits in the west (the Brazilian coast), open ocean in the east.
     assert field.land_mask[:, 0].mean() > 0.5 and field.land_mask[:, -1].sum() == 0
 

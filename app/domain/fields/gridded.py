@@ -16,19 +16,29 @@ Velocities = NDArray[np.float32] | NDArray[np.float64]
 """u or v snapshots: float32 as imported (the files' own precision), float64 otherwise."""
 
 
-def _regular_axis(name: str, axis: FloatArray) -> float:
-    """The spacing of a strictly increasing, evenly spaced axis (raises otherwise)."""
+def _increasing_axis(name: str, axis: FloatArray) -> None:
+    """Raise unless ``axis`` is finite and strictly increasing, with at least two coordinates."""
     if axis.ndim != 1 or axis.size < 2:
         raise InvalidInput(name, "needs at least two coordinates")
     if not np.all(np.isfinite(axis)):
         raise InvalidInput(name, "coordinates must be finite")
-    steps = np.diff(axis)
-    if np.any(steps <= 0):
+    if np.any(np.diff(axis) <= 0):
         raise InvalidInput(name, "coordinates must be strictly increasing")
+
+
+def is_even(axis: FloatArray) -> bool:
+    """Whether an increasing axis is evenly spaced (to 1e-3 of its spacing: float32 coordinates are)."""
+    steps = np.diff(axis)
     spacing = float(steps.mean())
-    if np.max(np.abs(steps - spacing)) > 1e-6 * max(spacing, 1.0) + 1e-3 * spacing:
+    return bool(np.max(np.abs(steps - spacing)) <= 1e-6 * max(spacing, 1.0) + 1e-3 * spacing)
+
+
+def _regular_axis(name: str, axis: FloatArray) -> float:
+    """The spacing of a strictly increasing, evenly spaced axis (raises otherwise)."""
+    _increasing_axis(name, axis)
+    if not is_even(axis):
         raise InvalidInput(name, "coordinates must be evenly spaced")
-    return spacing
+    return float(np.diff(axis).mean())
 
 
 @dataclass(frozen=True)
@@ -40,8 +50,13 @@ class GriddedField:
     it is linear between snapshots, and the first/last snapshot before/after the data. A
     (ny, nx) u/v is one snapshot (T = 1: a static field); ``times`` defaults to [0].
     ``geo`` is set for geographic fields so outputs can carry lon/lat (times are then UNIX s);
-    ``resolution`` is then the source data's (dx, dy) in ground m at the box's centre, which the
-    frame's grid (denser rows where the conformal frame stretches) does not show.
+    ``resolution`` is then the source data's (dx, dy) in ground m at the box's centre.
+
+    ``x`` is evenly spaced; ``y`` may be uneven: a geographic field keeps the data's own latitude
+    rows, whose northings in the conformal frame spread poleward, so that sampling is bilinear on
+    the native grid (SPEC: effort on the data as given; linear in y between two rows is linear in
+    latitude to ~1e-4 of a cell). ``workspace`` is then the box, inside the nodes (an import keeps
+    one native node beyond each side); by default the workspace is the nodes' extent.
     """
 
     x: FloatArray
@@ -51,7 +66,9 @@ class GriddedField:
     geo: GeoFrame | None = None
     times: FloatArray | None = None
     resolution: tuple[float, float] | None = None
+    workspace: Bounds | None = None
     bounds: Bounds = field(init=False)
+    even_rows: bool = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         x = np.asarray(self.x, dtype=np.float64)
@@ -61,7 +78,7 @@ class GriddedField:
         u = np.asarray(self.u, dtype=dtype)
         v = np.asarray(self.v, dtype=dtype)
         _regular_axis("x", x)
-        _regular_axis("y", y)
+        _increasing_axis("y", y)
         if u.ndim == 2:
             u = u[None]
         if v.ndim == 2:
@@ -81,12 +98,33 @@ class GriddedField:
         object.__setattr__(self, "u", np.where(land, np.nan, u))
         object.__setattr__(self, "v", np.where(land, np.nan, v))
         object.__setattr__(self, "times", times)
-        object.__setattr__(self, "bounds", Bounds(float(x[0]), float(x[-1]), float(y[0]), float(y[-1])))
+        object.__setattr__(self, "even_rows", is_even(y))
+        object.__setattr__(self, "bounds", self.workspace or Bounds(float(x[0]), float(x[-1]), float(y[0]), float(y[-1])))
 
     @property
     def spacing(self) -> tuple[float, float]:
-        """(dx, dy) m between nodes."""
-        return float(self.x[1] - self.x[0]), float(self.y[1] - self.y[0])
+        """(dx, dy) m between nodes; uneven rows give their closest gap."""
+        return float(self.x[1] - self.x[0]), float(self.y[1] - self.y[0] if self.even_rows else np.diff(self.y).min())
+
+    @property
+    def kernel_geometry(self) -> FloatArray:
+        """The grid as the kernels take it (``kernels._cell``): [x0, y0, dx, dy] for even rows; for uneven
+        ones [x0, y0, dx, 0, b0, db, nb, rows' northings, each bucket's row], buckets no taller than the closest rows."""
+        dx = float(self.x[1] - self.x[0])
+        if self.even_rows:
+            return np.array([self.x[0], self.y[0], dx, float(self.y[1] - self.y[0])])
+        height = float(self.y[-1] - self.y[0])
+        count = math.ceil(height / (0.999 * float(np.diff(self.y).min())))
+        db = height / count
+        starts = self.y[0] + db * np.arange(count)
+        rows = np.clip(np.searchsorted(self.y, starts, side="right") - 1, 0, self.y.size - 2)
+        return np.concatenate([[self.x[0], self.y[0], dx, 0.0, self.y[0], db, float(count)], self.y, rows.astype(np.float64)])
+
+    def _row_fractions(self, ys: FloatArray) -> FloatArray:
+        """Fractional row index of each northing, clamped to the grid (what the kernels compute)."""
+        if self.even_rows:
+            return np.asarray(np.clip((ys - self.y[0]) / float(self.y[1] - self.y[0]), 0.0, self.y.size - 1.0))
+        return np.asarray(np.interp(ys, self.y, np.arange(self.y.size, dtype=np.float64)))
 
     @property
     def data_spacing(self) -> tuple[float, float]:
@@ -139,14 +177,14 @@ class GriddedField:
         if self.is_static:
             return self
         u, v = self.snapshot_uv(t)
-        return GriddedField(self.x, self.y, u, v, geo=self.geo, times=np.array([float(t)]), resolution=self.resolution)
+        return GriddedField(self.x, self.y, u, v, geo=self.geo, times=np.array([float(t)]), resolution=self.resolution, workspace=self.workspace)
 
     def velocity(self, points: FloatArray, t: float | None = None) -> FloatArray:
         """Flow (n, 2) m/s at ``points`` (n, 2) m and time ``t`` s (default: the first snapshot)."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
-        dx, dy = self.spacing
+        dx = self.spacing[0]
         fx = np.clip((p[:, 0] - self.x[0]) / dx, 0.0, self.x.size - 1.0)
-        fy = np.clip((p[:, 1] - self.y[0]) / dy, 0.0, self.y.size - 1.0)
+        fy = self._row_fractions(p[:, 1])
         i0 = np.minimum(fx.astype(np.int64), self.x.size - 2)
         j0 = np.minimum(fy.astype(np.int64), self.y.size - 2)
         tx = fx - i0
@@ -165,7 +203,7 @@ class GriddedField:
     def is_land(self, points: FloatArray) -> NDArray[np.bool_]:
         """Whether the nearest node of each point (n, 2) m is land."""
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
-        dx, dy = self.spacing
+        dx = self.spacing[0]
         i = np.clip(np.rint((p[:, 0] - self.x[0]) / dx).astype(np.int64), 0, self.x.size - 1)
-        j = np.clip(np.rint((p[:, 1] - self.y[0]) / dy).astype(np.int64), 0, self.y.size - 1)
+        j = np.rint(self._row_fractions(p[:, 1])).astype(np.int64)
         return self.land_mask[j, i]

@@ -6,9 +6,9 @@ Read: ``copernicusmarine`` ``subset()``/``open_dataset()`` output (float32, ``_F
 ``latitude``/``longitude`` names, 0-360 longitudes, descending latitudes, a missing or scalar
 depth or time. The pipeline: pick the nearest time (or every time step in a window
 ``time``..``time_end``) and the surface (or nearest) depth, cut to
-the box, then resample onto a regular grid of the local metric frame (conformal Mercator about
-the box's centre, ``GeoFrame``) spanning exactly the box (SPEC 1), at about the native resolution. Land (NaN) stays NaN: velocities are bilinear
-over the water corners only, and a target node is land when its nearest native node is.
+the box (one native node beyond each side), then place the native nodes in the local metric frame
+(conformal Mercator about the box's centre, ``GeoFrame``), whose workspace is exactly the box
+(SPEC 1): no resampling, so the kernels sample the data as given. Land (NaN) stays NaN.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ import numpy as np
 import xarray as xr
 
 from app.domain.errors import InvalidInput
-from app.domain.fields.base import FloatArray
-from app.domain.fields.gridded import GriddedField
+from app.domain.fields.base import Bounds, FloatArray
+from app.domain.fields.gridded import GriddedField, is_even
 from app.domain.fields.hdf5 import hdf5_access
 from app.domain.fields.projection import MAX_ABS_LATITUDE
 from app.domain.geo import BBox, parse_bbox, wrap_lon
@@ -47,9 +47,6 @@ the steps was not, and a 3 MB compressed upload decoded to gigabytes."""
 BLOCK_VALUES = 1_000_000
 """Values (time steps x nodes) read, decoded and regridded at a time: the import's transient
 buffers stay a few tens of MB whatever the window's length."""
-
-ROW_SLACK = 1.05
-"""Rows of a geographic grid may lie up to 5 % farther apart on the ground than the data's (so a small box keeps its native rows)."""
 
 MAX_ABS_SPEED = 100.0
 """Components beyond this (m/s) are undeclared fill values (e.g. netCDF's 9.97e36), i.e. land."""
@@ -300,13 +297,6 @@ def _axis_cut(axis: FloatArray, lo: float, hi: float, name: str, bbox: BBox) -> 
     return slice(i0, max(i1, i0 + 1) + 1)
 
 
-def _resample(native: FloatArray, target: FloatArray) -> tuple[np.ndarray, FloatArray, np.ndarray]:
-    """For each target coordinate: lower native index, fraction to the next, nearest index."""
-    f = np.interp(target, native, np.arange(native.size, dtype=np.float64))
-    i0 = np.minimum(np.floor(f).astype(np.int64), native.size - 2)
-    return i0, f - i0, np.rint(f).astype(np.int64)
-
-
 def _check_window_size(steps: list[datetime], nodes: int, max_cells: int) -> None:
     """Refuse a window whose values (native nodes x time steps) exceed the cap, from the coordinates alone."""
     limit = WINDOW_NODE_STEPS_PER_CELL * max_cells
@@ -333,71 +323,66 @@ def _read(da: xr.DataArray, tname: str | None) -> np.ndarray:
     return out
 
 
+def _even_columns(lon: FloatArray, u: np.ndarray, v: np.ndarray, max_cells: int) -> tuple[FloatArray, np.ndarray, np.ndarray]:
+    """Uneven longitudes (rare) resampled onto even columns at their median spacing, linear over water
+    (a column is land where its nearest native one is); even ones are returned as they are."""
+    if is_even(lon):
+        return lon, u, v
+    nx = max(2, round((lon[-1] - lon[0]) / float(np.median(np.diff(lon)))) + 1)
+    if nx * u.shape[1] > max_cells:  # a few wide gaps and many tiny ones make the median spacing tiny
+        raise InvalidInput("file", f"its longitudes are uneven: {nx} columns at their median spacing, over the limit of {max_cells} nodes")
+    target = np.linspace(lon[0], lon[-1], nx)
+    f = np.interp(target, lon, np.arange(lon.size, dtype=np.float64))
+    i0 = np.minimum(np.floor(f).astype(np.int64), lon.size - 2)
+    tx = f - i0
+    water = ~(np.isnan(u) | np.isnan(v)).any(axis=0)
+    w0, w1 = (1 - tx) * water[:, i0], tx * water[:, i0 + 1]
+    land = ~water[:, np.rint(f).astype(np.int64)] | (w0 + w1 <= 0)
+    out = []
+    for c in (u, v):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mixed = (w0 * np.nan_to_num(c[:, :, i0]) + w1 * np.nan_to_num(c[:, :, i0 + 1])) / (w0 + w1)
+        out.append(np.where(land, np.nan, mixed).astype(np.float32))
+    return target, out[0], out[1]
+
+
 def regrid(
     lon: FloatArray, lat: FloatArray, u: FloatArray, v: FloatArray, bbox: BBox, times: FloatArray | None = None, max_cells: int = DEFAULT_MAX_CELLS
 ) -> GriddedField:
-    """u/v (ny, nx), or (T, ny, nx) at ``times`` (UNIX s), on increasing lon/lat axes -> a regular metric grid spanning ``bbox``.
+    """u/v (ny, nx), or (T, ny, nx) at ``times`` (UNIX s), on increasing lon/lat axes covering ``bbox`` -> the metric field.
 
-    The frame is conformal Mercator about the box centre (``GeoFrame``): x is linear in
-    longitude, and the target rows are evenly spaced in the frame's y (so not quite in
-    latitude); ``uo``/``vo`` need no rotation (the frame is conformal and north-up). Columns keep
-    the native count; rows are as dense as the native rows are where the frame stretches them
-    least (the equatorward edge), so no two rows are farther apart on the ground than the data's
-    (``ROW_SLACK``): a 45 degree tall box gets ~1.6 times its native rows.
+    The frame is conformal Mercator about the box centre (``GeoFrame``); ``uo``/``vo`` need no
+    rotation (it is conformal and north-up). The field keeps the data's own nodes: x is linear in
+    longitude, so the native meridians are even columns, and the native latitude rows keep their
+    northings (uneven, spreading poleward), which the kernels bisect. Sampling is then bilinear on
+    the native grid (SPEC: effort on the data as given): a copy resampled onto even rows lowered
+    the current's peaks by ~5 % and a 0.5 m/s glider's effort came out ~4 % high. The workspace
+    is the box; the nodes reach one beyond it where the data has them.
     """
     if max(abs(bbox.lat_min), abs(bbox.lat_max)) > MAX_ABS_LATITUDE:
         raise InvalidInput("bbox", f"{bbox.to_list()} reaches past {MAX_ABS_LATITUDE:g} degrees of latitude, where the metric frame breaks down")
     frame = bbox.frame
-    dlon, dlat = float(np.median(np.diff(lon))), float(np.median(np.diff(lat)))
-    nx = max(2, round((bbox.lon_max - bbox.lon_min) / dlon) + 1)
-
-    def northing(lats: list[float]) -> FloatArray:
-        return frame.to_xy(np.column_stack([np.full(len(lats), frame.lon0), lats]))[:, 1]
-
-    # Where the frame stretches rows least (the latitude nearest the equator) a native row gap is the fewest
-    # frame metres; rows at that gap (ROW_SLACK allowed) are nowhere farther apart on the ground than the data's.
-    equatorward = min(max(0.0, bbox.lat_min), bbox.lat_max)
-    gap = float(np.diff(northing([equatorward - dlat / 2, equatorward + dlat / 2]))[0])
-    height = float(np.diff(northing([bbox.lat_min, bbox.lat_max]))[0])
-    native_ny = max(2, round((bbox.lat_max - bbox.lat_min) / dlat) + 1)
-    if nx * native_ny > max_cells:  # an uneven axis (a few wide gaps, many tiny ones) makes the median spacing tiny
-        raise InvalidInput("file", f"its axes are uneven: the box would need {native_ny} x {nx} nodes at their median spacing, over the limit of {max_cells}")
-    ny = max(native_ny, math.ceil(height / (gap * ROW_SLACK)) + 1)
-    east = float(frame.to_xy(np.array([[frame.lon0 + dlon, frame.lat0]]))[0, 0])
-    resolution = (east, float(np.diff(northing([frame.lat0 - dlat / 2, frame.lat0 + dlat / 2]))[0]))
-    lon_t = np.linspace(bbox.lon_min, bbox.lon_max, nx)
-    corners = frame.to_xy(np.array([[bbox.lon_min, bbox.lat_min], [bbox.lon_max, bbox.lat_max]]))
-    x = np.linspace(corners[0, 0], corners[1, 0], nx)
-    y = np.linspace(corners[0, 1], corners[1, 1], ny)
-    lat_t = np.clip(frame.to_lonlat(np.column_stack([np.zeros(ny), y]))[:, 1], bbox.lat_min, bbox.lat_max)
-    i0, tx, inear = _resample(lon, lon_t)
-    j0, ty, jnear = _resample(lat, lat_t)
     u = u if u.ndim == 3 else u[None]
     v = v if v.ndim == 3 else v[None]
-    water = ~np.asarray((np.isnan(u) | np.isnan(v)).any(axis=0), dtype=bool)  # land in any snapshot is land
-    weight_sum = np.zeros((ny, nx))
-    taps = []
-    for dj, wy in ((0, 1 - ty), (1, ty)):
-        for di, wx in ((0, 1 - tx), (1, tx)):
-            jj, ii = np.ix_(j0 + dj, i0 + di)
-            w = np.outer(wy, wx) * water[jj, ii]
-            weight_sum += w
-            taps.append((jj, ii, w))
-    land = ~water[np.ix_(jnear, inear)] | (weight_sum <= 0)
-    # float32 out (the data's own precision), block by block of time steps: no (T, ny, nx) float64 buffers.
-    u_out = np.empty((u.shape[0], ny, nx), dtype=np.float32)
-    v_out = np.empty_like(u_out)
-    block = max(1, BLOCK_VALUES // (ny * nx))
-    for a in range(0, u.shape[0], block):
-        for src, dst in ((u, u_out), (v, v_out)):
-            acc = np.zeros((min(block, u.shape[0] - a), ny, nx))
-            for jj, ii, w in taps:
-                acc += w * np.nan_to_num(src[a : a + block][:, jj, ii], nan=0.0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                dst[a : a + block] = np.where(land, np.nan, acc / weight_sum)
-    if land.all():
+    inside = np.ix_(_within(lat, bbox.lat_min, bbox.lat_max), _within(lon, bbox.lon_min, bbox.lon_max))
+    if np.asarray((np.isnan(u) | np.isnan(v)).any(axis=0))[inside].all():
         raise InvalidInput("bbox", f"the region {bbox.to_list()} is all land (no water nodes)")
-    return GriddedField(x, y, u_out, v_out, geo=frame, times=times, resolution=resolution)
+    lon, u, v = _even_columns(lon, u, v, max_cells)
+    xs = frame.to_xy(np.column_stack([lon, np.full(lon.size, frame.lat0)]))[:, 0]
+    x = np.linspace(xs[0], xs[-1], lon.size)
+    y = frame.to_xy(np.column_stack([np.full(lat.size, frame.lon0), lat]))[:, 1]
+    dlon, dlat = float(np.median(np.diff(lon))), float(np.median(np.diff(lat)))
+    centre = frame.to_xy(np.array([[frame.lon0 + dlon, frame.lat0 - dlat / 2], [frame.lon0 + dlon, frame.lat0 + dlat / 2]]))
+    resolution = (float(centre[0, 0]), float(centre[1, 1] - centre[0, 1]))
+    corners = frame.to_xy(np.array([[bbox.lon_min, bbox.lat_min], [bbox.lon_max, bbox.lat_max]]))
+    workspace = Bounds(float(corners[0, 0]), float(corners[1, 0]), float(corners[0, 1]), float(corners[1, 1]))
+    return GriddedField(x, y, u, v, geo=frame, times=times, resolution=resolution, workspace=workspace)
+
+
+def _within(axis: FloatArray, lo: float, hi: float) -> np.ndarray:
+    """Indices of the nodes in [lo, hi], or the one nearest its centre when none is (a box narrower than a cell)."""
+    index = np.flatnonzero((axis >= lo) & (axis <= hi))
+    return index if index.size else np.array([int(np.argmin(np.abs(axis - 0.5 * (lo + hi))))])
 
 
 def from_dataset(

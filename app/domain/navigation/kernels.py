@@ -9,7 +9,10 @@ implementation of SPEC section 1:
 - ``w.grid`` (T, 2, ny, nx): u/v snapshots of a gridded field, land as 0 (shape (1, 2, 1, 1)
   when absent) at the increasing ``w.gtimes`` (T,) s; linear in time between snapshots and
   clamped to the first/last outside them;
-- ``w.ggeom`` (4,): [x0, y0, dx, dy] of that grid;
+- ``w.ggeom``: [x0, y0, dx, dy] of that grid, or, when its rows are uneven (a geographic field's
+  native latitude rows), [x0, y0, dx, 0, b0, db, nb, y_0 .. y_ny-1, j_0 .. j_nb-1]: the rows'
+  northings and, for buckets ``db`` m tall from ``b0``, the last row at or below each bucket's
+  start (``GriddedField.kernel_geometry``);
 - ``w.obst`` (ny, nx) bool and ``w.ogeom`` (3,) [x0, y0, cell]: the obstacle raster;
 - ``w.params`` (P_COUNT,): the scalars indexed by the ``P_*`` constants below;
 - ``w.dirs`` (n_actions, 3): the action table, [cos theta, sin theta, ground speed m/s] per action
@@ -115,18 +118,33 @@ def time_bracket(times, t):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, fastmath=True, inline="always")
-def _bilinear(grid, ggeom, s, x, y):  # type: ignore[no-untyped-def]
-    """u/v of snapshot ``s`` at (x, y), clamped to the grid's edge."""
-    ny = grid.shape[2]
-    nx = grid.shape[3]
-    fx = (x - ggeom[0]) / ggeom[2]
-    fy = (y - ggeom[1]) / ggeom[3]
-    fx = min(max(fx, 0.0), nx - 1.0)
-    fy = min(max(fy, 0.0), ny - 1.0)
+def _cell(ggeom, nx, ny, x, y):  # type: ignore[no-untyped-def]
+    """(i0, j0, tx, ty): the grid cell of (x, y) and the fractions across it, clamped to the grid's edge.
+
+    Uneven rows (``ggeom[3] == 0``: the data's own latitude rows, so sampling is bilinear on the
+    native grid, no resampled copy) are found through the buckets: no bucket is taller than the
+    closest two rows, so a point's row is its bucket's row or the next (bisection doubled the cost
+    of sampling)."""
+    fx = min(max((x - ggeom[0]) / ggeom[2], 0.0), nx - 1.0)
     i0 = min(int(fx), nx - 2)
-    j0 = min(int(fy), ny - 2)
-    tx = fx - i0
-    ty = fy - j0
+    if ggeom[3] > 0.0:
+        fy = min(max((y - ggeom[1]) / ggeom[3], 0.0), ny - 1.0)
+        j0 = min(int(fy), ny - 2)
+        return i0, j0, fx - i0, fy - j0
+    if y <= ggeom[7]:
+        return i0, 0, fx - i0, 0.0
+    if y >= ggeom[6 + ny]:
+        return i0, ny - 2, fx - i0, 1.0
+    b = min(int((y - ggeom[4]) / ggeom[5]), int(ggeom[6]) - 1)
+    j = int(ggeom[7 + ny + b])
+    if j < ny - 2 and ggeom[8 + j] <= y:
+        j += 1
+    return i0, j, fx - i0, (y - ggeom[7 + j]) / (ggeom[8 + j] - ggeom[7 + j])
+
+
+@njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _bilinear(grid, s, i0, j0, tx, ty):  # type: ignore[no-untyped-def]
+    """u/v of snapshot ``s`` in cell (i0, j0) at fractions (tx, ty) (``_cell``)."""
     w00 = (1.0 - tx) * (1.0 - ty)
     w10 = tx * (1.0 - ty)
     w01 = (1.0 - tx) * ty
@@ -156,9 +174,10 @@ def flow_at(w, x, y, t):  # type: ignore[no-untyped-def]
     grid = w.grid
     if grid.shape[2] > 1 and grid.shape[3] > 1:
         s, wt = time_bracket(w.gtimes, t)
-        gu, gv = _bilinear(grid, w.ggeom, s, x, y)
+        i0, j0, tx, ty = _cell(w.ggeom, grid.shape[3], grid.shape[2], x, y)
+        gu, gv = _bilinear(grid, s, i0, j0, tx, ty)
         if wt > 0.0:
-            hu, hv = _bilinear(grid, w.ggeom, s + 1, x, y)
+            hu, hv = _bilinear(grid, s + 1, i0, j0, tx, ty)
             gu = gu + wt * (hu - gu)
             gv = gv + wt * (hv - gv)
         u += gu

@@ -184,8 +184,7 @@ class World:
             vort = np.zeros((0, 6))
             grid = np.ascontiguousarray(self.flow.water_uv)
             gtimes = self.flow.time_axis
-            dx, dy = self.flow.spacing
-            ggeom = np.array([self.flow.x[0], self.flow.y[0], dx, dy])
+            ggeom = self.flow.kernel_geometry
         else:
             raise TypeError(f"no compiled kernel for {type(self.flow).__name__}")
         params = np.zeros(k.P_COUNT)
