@@ -7,6 +7,9 @@ For each backend, one `flowroute serve` (no embedded worker, no viewer) and, at 
   planner build of several seconds, under FLOWROUTE_MAX_PLAN_WORK);
 - ``--uploads`` concurrent netCDF-4 uploads (distinct files, what ``copernicusmarine.subset()``
   writes);
+- ``--time-uploads`` pairs of time-axis upload attacks (issue 18): a compressed file whose window
+  holds 4.3 million values (60 x 60 nodes x 1,200 hourly steps: refused before decoding, 422 on
+  ``time_end``) and one of 10,000 hourly steps on a 4 x 4 grid (accepted within seconds);
 - a probe sending GET /healthz every 20 ms.
 Printed: /healthz p50/p99/max while the load ran, the server's RSS before and after, and whether
 it stayed up. Targets (issue 11): p99 <= 100 ms, server up, RSS growth <= 300 MB.
@@ -32,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_service import scratch_database, start_server, stop  # beside this file: one server launcher for the benchmarks
 
 from app.services.demo import EXP1
+from tests.integration.test_field_windows import window_file
 from tests.unit.currents_files import write_currents
 
 BOX = "-45.5,-27.5,-44.5,-27.0"
@@ -58,12 +62,23 @@ def exp1_field(client: httpx.Client) -> str:
     return str(response.json()["id"])
 
 
-def run(backend: str, plans: int, uploads: int, tmp: Path) -> dict[str, Any]:
+def run(backend: str, plans: int, uploads: int, tmp: Path, time_uploads: int = 2) -> dict[str, Any]:
     with scratch_database(backend, tmp, "abuse") as url:
-        return measure(url, backend, plans, uploads, tmp)
+        return measure(url, backend, plans, uploads, tmp, time_uploads)
 
 
-def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path) -> dict[str, Any]:
+def time_axis_attacks(tmp: Path, pairs: int) -> list[tuple[bytes, dict[str, str]]]:
+    """(file, form) of each time-axis upload: a window over the values cap, and 10,000 hourly steps (distinct files)."""
+    attacks = []
+    for i in range(pairs):
+        long, _ = window_file(tmp / f"long-{i}-{uuid.uuid4().hex[:6]}.nc", 60, 60, 1200 + i)
+        attacks.append((long.read_bytes(), {"bbox": "-46,-28,-41.1,-23.1", "time_start": "2024-01-01T00:00:00Z", "time_end": "2024-03-01T00:00:00Z"}))
+        hourly, _ = window_file(tmp / f"hourly-{i}-{uuid.uuid4().hex[:6]}.nc", 4, 4, 10_000 + i)
+        attacks.append((hourly.read_bytes(), {"bbox": "-46,-28,-45.75,-27.75", "time_start": "2024-01-01T00:00:00Z", "time_end": "2025-03-01T00:00:00Z"}))
+    return attacks
+
+
+def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path, time_uploads: int = 2) -> dict[str, Any]:
     env = {"DATABASE_URL": url, "FLOWROUTE_EMBEDDED_WORKER": "false", "FLOWROUTE_DEMO_FIELD": "false", "FLOWROUTE_VIEWER": "false"}
     proc, base = start_server(env, tmp / f"{backend}.log")
     try:
@@ -71,6 +86,7 @@ def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path) -> dict
             write_currents(tmp / f"{backend}-{i}.nc", lon_range=(-46.0, -44.0), lat_range=(-28.0, -26.5), attrs={"title": f"{uuid.uuid4()}"}).read_bytes()
             for i in range(uploads)
         ]
+        attacks = time_axis_attacks(tmp, time_uploads)
         with httpx.Client(base_url=base, timeout=1800) as client:  # one fine plan alone took 55-80 s on the shared 2-core machine
             field = exp1_field(client)
             time.sleep(1.0)
@@ -90,17 +106,18 @@ def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path) -> dict
                 body = {"goal": [100, 50], "starts": [[10, 20], [12, 80]], "vessel": {"step_length": step}}
                 return client.post(f"/v1/fields/{field}/plan", json=body).status_code
 
-            def upload(data: bytes) -> int:
-                form = {"source": "netcdf", "bbox": BOX, "time": TIME}
+            def upload(data: bytes, window: dict[str, str] | None = None) -> int:
+                form = {"source": "netcdf", **(window or {"bbox": BOX, "time": TIME})}
                 return client.post("/v1/fields", files={"file": ("c.nc", data, "application/x-netcdf")}, data=form).status_code
 
             prober = threading.Thread(target=probe, daemon=True)
             prober.start()
             started = time.monotonic()
-            with ThreadPoolExecutor(plans + uploads) as pool:
+            with ThreadPoolExecutor(plans + uploads + len(attacks)) as pool:
                 plan_codes = pool.map(plan, STEPS[:plans])
                 upload_codes = pool.map(upload, files)
-                codes = list(plan_codes) + list(upload_codes)
+                attack_codes = pool.map(lambda attack: upload(*attack), attacks)
+                codes = list(plan_codes) + list(upload_codes) + list(attack_codes)
             wall = time.monotonic() - started
             done.set()
             prober.join(60)
@@ -128,11 +145,12 @@ def main() -> int:
     parser.add_argument("--backends", nargs="+", default=["sqlite", "postgresql"])
     parser.add_argument("--plans", type=int, default=4)
     parser.add_argument("--uploads", type=int, default=8)
+    parser.add_argument("--time-uploads", type=int, default=2, help="pairs of time-axis upload attacks (a window over the values cap, 10,000 steps)")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for backend in args.backends:
-            rows.append(run(backend, args.plans, args.uploads, Path(tmp)))
+            rows.append(run(backend, args.plans, args.uploads, Path(tmp), args.time_uploads))
     print(f"{'backend':<11} {'wall s':>7} {'answers':<12} {'probes':>6} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'RSS before':>10} {'after MB':>9} {'growth':>7}  up")
     ok = True
     for r in rows:
