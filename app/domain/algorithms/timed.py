@@ -20,16 +20,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from app.domain.algorithms.cancel import CancelFlag
-from app.domain.algorithms.planner import MAX_NODES, lattice_offsets
+from app.domain.algorithms.planner import MAX_NODES, lattice_offsets, limit_reason
 from app.domain.errors import Cancelled, InvalidInput
 from app.domain.fields.base import FloatArray
 from app.domain.navigation import kernels as k
-from app.domain.navigation.paths import PathResult, is_geographic
+from app.domain.navigation.paths import PathResult, format_time, is_geographic
 from app.domain.navigation.world import World
 
 EDGE_UNKNOWN, EDGE_FREE, EDGE_BLOCKED = 0, 1, 2
@@ -89,16 +90,24 @@ def _grow(a, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels, cancel):  # type: ignore[no-untyped-def]
-    """Forward search from (sx, sy) leaving at ``t_dep``.
+def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels, cancel, deadline, by_time):  # type: ignore[no-untyped-def]
+    """Forward search from (sx, sy) leaving at ``t_dep``, each edge at each of the vessel's speeds whose
+    through-water need stays within its limit (``k.feasible_effort``); no label arrives after ``deadline``
+    (a label is dropped when its time plus the straight ground distance left at the top speed passes it).
+    ``by_time``: labels are ordered by arrival time instead of effort (the earliest arrival; its "effort" is that time).
 
     Returns (chain of lattice nodes from the entry to the last node before the goal, effort,
     arrival time, labels expanded, labels stored, status); an empty chain when the goal is
     unreachable, or when the search stopped: status ``SEARCH_FULL`` (the label store holds at
     most ``max_labels``: its arrays never grow past it) or ``SEARCH_CANCELLED`` (``cancel[0]`` set).
-    ``edges`` (n_nodes * n_offsets,) caches each edge's collision test.
+    ``edges`` (n_nodes * n_offsets,) caches each edge's collision test. The chain's leg speeds (indices into
+    the vessel's speeds, entry leg first, goal leg last) come as the seventh value.
     """
-    speed = w.params[k.P_SPEED]
+    n_speeds = int(w.params[k.P_N_SPEEDS])
+    top = 0.0
+    for si in range(n_speeds):
+        top = max(top, w.dirs[si * k.N_DIRS, 2])
+    bounded = deadline < np.inf
     n_nodes = nx * ny
     n_off = offsets.shape[0]
     earliest = np.full(n_nodes, np.inf)  # arrival time of the latest-expanded (i.e. earliest useful) label
@@ -109,6 +118,7 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
     l_node = np.empty(cap, dtype=np.int64)
     l_time = np.empty(cap)
     l_parent = np.empty(cap, dtype=np.int64)
+    l_speed = np.empty(cap, dtype=np.int64)
     hcap = min(1 << 18, max_labels)
     hk = np.empty(hcap)
     hv = np.empty(hcap, dtype=np.int64)
@@ -127,20 +137,31 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             length = math.hypot(x - sx, y - sy)
             if k.segment_blocked(w, sx, sy, x, y, max(1, math.ceil(length / coll_spacing))):
                 continue
-            if n_labels >= max_labels:
-                return np.empty(0, dtype=np.int64), np.inf, np.inf, 0, n_labels, SEARCH_FULL
-            if n_labels >= l_node.shape[0]:
-                l_node = _grow(l_node, min(2 * n_labels, max_labels))
-                l_time = _grow(l_time, min(2 * n_labels, max_labels))
-                l_parent = _grow(l_parent, min(2 * n_labels, max_labels))
-            l_node[n_labels] = n
-            l_time[n_labels] = t_dep + k.ground_length(w, sy, y, length) / speed
-            l_parent[n_labels] = -1
-            if size >= hk.shape[0]:
-                hk = _grow(hk, min(2 * size, max_labels))
-                hv = _grow(hv, min(2 * size, max_labels))
-            size = _heap_push(hk, hv, size, k.segment_effort(w, sx, sy, x, y, t_dep), n_labels)
-            n_labels += 1
+            glen = k.ground_length(w, sy, y, length)
+            for si in range(n_speeds):
+                sp = w.dirs[si * k.N_DIRS, 2]
+                tx = t_dep + glen / sp
+                if bounded and tx + k.ground_length(w, y, goal_y, math.hypot(goal_x - x, goal_y - y)) / top > deadline:
+                    continue
+                ex = k.feasible_effort(w, sx, sy, x, y, t_dep, sp)
+                if ex < 0.0:
+                    continue
+                if n_labels >= max_labels:
+                    return np.empty(0, dtype=np.int64), np.inf, np.inf, 0, n_labels, SEARCH_FULL, np.empty(0, dtype=np.int64)
+                if n_labels >= l_node.shape[0]:
+                    l_node = _grow(l_node, min(2 * n_labels, max_labels))
+                    l_time = _grow(l_time, min(2 * n_labels, max_labels))
+                    l_parent = _grow(l_parent, min(2 * n_labels, max_labels))
+                    l_speed = _grow(l_speed, min(2 * n_labels, max_labels))
+                l_node[n_labels] = n
+                l_time[n_labels] = tx
+                l_parent[n_labels] = -1
+                l_speed[n_labels] = si
+                if size >= hk.shape[0]:
+                    hk = _grow(hk, min(2 * size, max_labels))
+                    hv = _grow(hv, min(2 * size, max_labels))
+                size = _heap_push(hk, hv, size, tx - t_dep if by_time else ex, n_labels)
+                n_labels += 1
     expanded = 0
     while size > 0:
         d, lab, size = _heap_pop(hk, hv, size)
@@ -153,25 +174,29 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
                 chain_len += 1
                 p = l_parent[p]
             chain = np.empty(chain_len, dtype=np.int64)
+            legs = np.empty(chain_len + 1, dtype=np.int64)
+            legs[chain_len] = l_speed[lab]
             p = l_parent[lab]
             for m in range(chain_len - 1, -1, -1):
                 chain[m] = l_node[p]
+                legs[m] = l_speed[p]
                 p = l_parent[p]
-            return chain, d, tu, expanded, n_labels, SEARCH_DONE
+            return chain, d, tu, expanded, n_labels, SEARCH_DONE, legs
         if tu >= earliest[u] - tol or count[u] >= front:
             continue  # a cheaper label here was expanded, arriving about as early or earlier
         earliest[u] = tu
         count[u] += 1
         expanded += 1
         if expanded % CANCEL_EVERY == 0 and cancel[0]:
-            return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_CANCELLED
-        if n_labels + n_off + 1 > max_labels:
-            return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_FULL
-        if n_labels + n_off + 1 >= l_node.shape[0]:
+            return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_CANCELLED, np.empty(0, dtype=np.int64)
+        if n_labels + (n_off + 1) * n_speeds > max_labels:
+            return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_FULL, np.empty(0, dtype=np.int64)
+        if n_labels + (n_off + 1) * n_speeds >= l_node.shape[0]:
             l_node = _grow(l_node, min(2 * l_node.shape[0], max_labels))
             l_time = _grow(l_time, min(2 * l_time.shape[0], max_labels))
             l_parent = _grow(l_parent, min(2 * l_parent.shape[0], max_labels))
-        if size + n_off + 1 >= hk.shape[0]:
+            l_speed = _grow(l_speed, min(2 * l_speed.shape[0], max_labels))
+        if size + (n_off + 1) * n_speeds >= hk.shape[0]:
             hk = _grow(hk, min(2 * hk.shape[0], max_labels))
             hv = _grow(hv, min(2 * hv.shape[0], max_labels))
         ui = u % nx
@@ -179,11 +204,21 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
         ux = x0 + ui * h
         uy = y0 + uj * h
         if near_goal[u]:
-            l_node[n_labels] = -1
-            l_time[n_labels] = tu + k.ground_length(w, uy, goal_y, math.hypot(goal_x - ux, goal_y - uy)) / speed
-            l_parent[n_labels] = lab
-            size = _heap_push(hk, hv, size, d + k.segment_effort(w, ux, uy, goal_x, goal_y, tu), n_labels)
-            n_labels += 1
+            glen = k.ground_length(w, uy, goal_y, math.hypot(goal_x - ux, goal_y - uy))
+            for si in range(n_speeds):
+                sp = w.dirs[si * k.N_DIRS, 2]
+                tg = tu + glen / sp
+                if tg > deadline:
+                    continue
+                eg = k.feasible_effort(w, ux, uy, goal_x, goal_y, tu, sp)
+                if eg < 0.0:
+                    continue
+                l_node[n_labels] = -1
+                l_time[n_labels] = tg
+                l_parent[n_labels] = lab
+                l_speed[n_labels] = si
+                size = _heap_push(hk, hv, size, tg - t_dep if by_time else d + eg, n_labels)
+                n_labels += 1
         for o in range(n_off):
             vi = ui + offsets[o, 0]
             vj = uj + offsets[o, 1]
@@ -194,28 +229,38 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
                 continue
             length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
             vy = y0 + vj * h
-            tv = tu + k.ground_length(w, uy, vy, length) / speed
-            if tv >= earliest[v] - tol or count[v] >= front:
-                continue
-            e = u * n_off + o
-            if edges[e] == EDGE_UNKNOWN:
-                vx = x0 + vi * h
-                n_samples = max(1, math.ceil(length / coll_spacing))
-                edges[e] = EDGE_BLOCKED if k.segment_blocked(w, ux, uy, vx, vy, n_samples) else EDGE_FREE
-            if edges[e] == EDGE_BLOCKED:
-                continue
-            c = d + k.segment_effort(w, ux, uy, x0 + vi * h, vy, tu)
-            if c >= pend_e[v] and tv >= pend_t[v] - tol:
-                continue  # a pending label here is cheaper and about as early
-            if c < pend_e[v]:
-                pend_e[v] = c
-                pend_t[v] = tv
-            l_node[n_labels] = v
-            l_time[n_labels] = tv
-            l_parent[n_labels] = lab
-            size = _heap_push(hk, hv, size, c, n_labels)
-            n_labels += 1
-    return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_DONE
+            glen = k.ground_length(w, uy, vy, length)
+            left = k.ground_length(w, vy, goal_y, math.hypot(goal_x - (x0 + vi * h), goal_y - vy)) / top if bounded else 0.0
+            for si in range(n_speeds):
+                sp = w.dirs[si * k.N_DIRS, 2]
+                tv = tu + glen / sp
+                if tv >= earliest[v] - tol or count[v] >= front:
+                    continue
+                if bounded and tv + left > deadline:
+                    continue
+                e = u * n_off + o
+                if edges[e] == EDGE_UNKNOWN:
+                    vx = x0 + vi * h
+                    n_samples = max(1, math.ceil(length / coll_spacing))
+                    edges[e] = EDGE_BLOCKED if k.segment_blocked(w, ux, uy, vx, vy, n_samples) else EDGE_FREE
+                if edges[e] == EDGE_BLOCKED:
+                    break
+                ev = k.feasible_effort(w, ux, uy, x0 + vi * h, vy, tu, sp)
+                if ev < 0.0:
+                    continue
+                c = tv - t_dep if by_time else d + ev
+                if c >= pend_e[v] and tv >= pend_t[v] - tol:
+                    continue  # a pending label here is cheaper and about as early
+                if c < pend_e[v]:
+                    pend_e[v] = c
+                    pend_t[v] = tv
+                l_node[n_labels] = v
+                l_time[n_labels] = tv
+                l_parent[n_labels] = lab
+                l_speed[n_labels] = si
+                size = _heap_push(hk, hv, size, c, n_labels)
+                n_labels += 1
+    return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_DONE, np.empty(0, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -263,8 +308,13 @@ class TimedPlanner:
         self.last_expanded = 0
         self.last_stored = 0
 
-    def route(self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> PathResult:
-        """The minimum-effort route from ``start`` (2,) m leaving at ``departure`` s (default: the field's first time).
+    def route(
+        self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
+    ) -> PathResult:
+        """The minimum-effort route from ``start`` (2,) m leaving at ``departure`` s (default: the field's first time),
+        arriving no later than ``arrive_by`` s when given (a bound inside the search, not a filter on its answer);
+        each leg at the vessel's speed that costs least within its through-water limit. Without a route,
+        ``extra["reason"]`` says why when it is the limit or the deadline (with the earliest feasible arrival).
 
         Raises ``Cancelled`` once ``cancel`` is set, and ``InvalidInput`` (``vessel.step_length``) when the
         search would store more than ``max_labels`` labels."""
@@ -276,12 +326,8 @@ class TimedPlanner:
         if w.ground_lengths(np.vstack([start, w.goal]))[0] <= w.radius:
             return PathResult(s, True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0, departure=t0, geographic=geographic)
         b = w.bounds
-        tol = self.config.time_tolerance * self.cell / w.vessel.speed
-        chain, effort, arrival, expanded, stored, status = _timed_search(
-            w.arrays, b.x_min, b.y_min, self.cell, self.nx, self.ny, self.offsets, self.free, self.edges,
-            float(w.goal[0]), float(w.goal[1]), self.near_goal, s[0], s[1], t0, tol, self.config.front, w.collision_spacing,
-            self.config.max_labels, (cancel or CancelFlag()).flag,
-        )  # fmt: skip
+        deadline = math.inf if arrive_by is None else float(arrive_by)
+        chain, effort, arrival, expanded, stored, status, legs = self._search(s, t0, cancel, deadline, False)
         self.last_expanded = int(expanded)
         self.last_stored = int(stored)
         if status == SEARCH_CANCELLED:
@@ -294,11 +340,16 @@ class TimedPlanner:
                 "use a longer step (a coarser lattice) or strategy static",
             )
         if len(chain) == 0:
-            return PathResult(s, False, 0, 0.0, 0.0, 0.0, start[None].copy(), None, departure=t0, geographic=geographic)
+            reason = self._no_route_reason(s, t0, cancel, arrive_by)
+            extra: dict[str, Any] = {} if reason is None else {"reason": reason}
+            return PathResult(
+                s, False, 0, 0.0, 0.0, 0.0, start[None].copy(), None, extra, departure=t0, geographic=geographic, arrive_by=arrive_by
+            )
         nodes = np.column_stack([b.x_min + (chain % self.nx) * self.cell, b.y_min + (chain // self.nx) * self.cell])
         points = np.vstack([start, nodes, np.asarray(w.goal, dtype=np.float64)])
         seg = w.ground_lengths(points)
         points = points[np.concatenate([[True], seg > 0])]
+        speeds = None if len(w.vessel.speed_set) == 1 else np.asarray(w.vessel.speed_set)[legs[seg > 0]]
         duration = float(arrival - t0)
         return PathResult(
             start=s,
@@ -312,11 +363,56 @@ class TimedPlanner:
             departure=t0,
             beyond_data_s=w.beyond_data(t0, duration),
             geographic=geographic,
+            leg_speeds=speeds,
+            arrive_by=arrive_by,
+            max_through_water_speed=w.route_need(points, t0, speeds),
         )
 
-    def routes(self, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> list[PathResult]:
+    def _search(self, s: tuple[float, float], t0: float, cancel: CancelFlag | None, deadline: float, by_time: bool) -> tuple[Any, ...]:
+        w = self.world
+        b = w.bounds
+        tol = self.config.time_tolerance * self.cell / w.vessel.speed
+        chain, effort, arrival, expanded, stored, status, legs = _timed_search(
+            w.arrays, b.x_min, b.y_min, self.cell, self.nx, self.ny, self.offsets, self.free, self.edges,
+            float(w.goal[0]), float(w.goal[1]), self.near_goal, s[0], s[1], t0, tol, self.config.front, w.collision_spacing,
+            self.config.max_labels, (cancel or CancelFlag()).flag, deadline, by_time,
+        )  # fmt: skip
+        self.last_expanded = int(expanded)
+        self.last_stored = int(stored)
+        if status == SEARCH_CANCELLED:
+            raise Cancelled("the route search was cancelled")
+        if status == SEARCH_FULL:
+            raise InvalidInput(
+                "vessel.step_length",
+                f"the time-dependent search stopped at its bound of {self.config.max_labels} labels "
+                f"({self.config.max_labels * LABEL_BYTES / 1e6:.0f} MB) on a {self.nx} x {self.ny} lattice; "
+                "use a longer step (a coarser lattice) or strategy static",
+            )
+        return chain, effort, arrival, expanded, stored, status, legs
+
+    def earliest_arrival(self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> float | None:
+        """The earliest time (s) a route from ``start`` leaving at ``departure`` can reach the goal within the
+        through-water limit (a search ordered by arrival time); None when no route exists at all."""
+        start = np.asarray(start, dtype=np.float64)
+        t0 = self.world.departure_or_default(departure)
+        chain, _, arrival, *_ = self._search((float(start[0]), float(start[1])), t0, cancel, math.inf, True)
+        return None if len(chain) == 0 else float(arrival)
+
+    def _no_route_reason(self, s: tuple[float, float], t0: float, cancel: CancelFlag | None, arrive_by: float | None) -> str | None:
+        """Why no route was found: the deadline (with the earliest feasible arrival) or the through-water limit."""
+        if arrive_by is not None:
+            earliest = self.earliest_arrival(np.asarray(s), t0, cancel)
+            if earliest is not None:
+                when = format_time(earliest, is_geographic(self.world))
+                unit = "" if isinstance(when, str) else " s"
+                return f"arrive_by cannot be met: the earliest feasible arrival is {when}{unit}"
+        return limit_reason(self.world)
+
+    def routes(
+        self, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
+    ) -> list[PathResult]:
         """One search per start (a forward search from each; the lattice and edge tests are shared)."""
-        return [self.route(s, departure, cancel) for s in np.atleast_2d(starts)]
+        return [self.route(s, departure, cancel, arrive_by) for s in np.atleast_2d(starts)]
 
 
 def check_window(window: tuple[float, float] | None) -> tuple[float, float] | None:
