@@ -423,6 +423,8 @@ ROUTE_PALETTE: dict[tuple[str, str], tuple[int, int, int]] = {
     ("dqn", "lan"): (0, 235, 235),
     ("dueling_dqn", "energy"): (200, 60, 220),
     ("dueling_dqn", "lan"): (120, 90, 255),
+    ("pqn", "energy"): (40, 200, 120),
+    ("pqn", "lan"): (170, 220, 60),
     ("planner", ""): PLANNER_RGB,
 }
 

@@ -18,7 +18,7 @@ from frontend.client import JSON, ApiError, FlowRouteClient
 Start = tuple[float, float]
 GRID_CACHE = 8
 """Grids kept per shown time: scrubbing back and forth over the snapshots costs no new request."""
-SHORT_NAMES = {"qlearning": "Q", "sarsa": "SARSA", "dqn": "DQN", "dueling_dqn": "Duel"}
+SHORT_NAMES = {"qlearning": "Q", "sarsa": "SARSA", "dqn": "DQN", "dueling_dqn": "Duel", "pqn": "PQN"}
 PAPER_START_FRACTIONS = ((10 / 120, 20 / 100), (12 / 120, 80 / 100), (20 / 120, 85 / 100), (80 / 120, 10 / 100))
 
 

@@ -155,11 +155,16 @@ def _progress_bar(total: int, label: str) -> tuple[ProgressCallback, tqdm]:  # t
 
     from app.domain.algorithms.progress import Progress
 
-    bar = tqdm(total=total, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True, leave=False)
+    # tqdm's own rate and remaining time average the episodes since the start, which shorten many
+    # times over as a learner improves: the bar shows the learner's measured rate and ETA instead.
+    fmt = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]"
+    bar = tqdm(total=total, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True, leave=False, bar_format=fmt)
 
     def update(p: Progress) -> None:
         bar.update(p.episodes_done - bar.n)
-        bar.set_postfix(ret=f"{p.smoothed_return:.1f}", goal=f"{p.goal_rate:.0%}")
+        rate = "-" if p.episodes_per_second is None else f"{p.episodes_per_second:.1f}"
+        eta = "-" if p.eta_seconds is None else tqdm.format_interval(p.eta_seconds)
+        bar.set_postfix_str(f"{rate} ep/s, eta {eta}, ret {p.smoothed_return:.1f}, goal {p.goal_rate:.0%}")
 
     return update, bar
 

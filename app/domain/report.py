@@ -30,7 +30,7 @@ from app.domain.fields.lamb import LambField
 from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.world import World
 
-COLOURS = {"sarsa": "tab:orange", "qlearning": "tab:green", "dqn": "tab:purple", "dueling_dqn": "tab:red"}
+COLOURS = {"sarsa": "tab:orange", "qlearning": "tab:green", "dqn": "tab:purple", "dueling_dqn": "tab:red", "pqn": "tab:brown"}
 PANEL = (5.6, 4.6)  # inches per panel
 DPI = 110
 

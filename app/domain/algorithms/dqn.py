@@ -118,7 +118,7 @@ def network_clock(world: World, departure_window: tuple[float, float] | None) ->
     return float(lo), float(hi - lo) + world.max_steps * world.vessel.longest_dt
 
 
-class _SigtermFlag:
+class SigtermFlag:
     """Sets ``raised`` on SIGTERM while installed (main thread only: elsewhere signals cannot be caught)."""
 
     def __init__(self) -> None:
@@ -126,7 +126,7 @@ class _SigtermFlag:
         self._previous: Any = None
         self._installed = False
 
-    def __enter__(self) -> _SigtermFlag:
+    def __enter__(self) -> SigtermFlag:
         if threading.current_thread() is threading.main_thread():
             self._previous = signal.signal(signal.SIGTERM, self._handle)
             self._installed = True
@@ -193,6 +193,7 @@ def train_dqn(
         log.returns[: log.done] = state["returns"][: log.done]
         log.reached[: log.done] = state["reached"][: log.done]
         log.steps[: log.done] = state["steps"][: log.done]
+        log.measure_from_here()
         rng.bit_generator.state = state["rng"]
         gen.set_state(state["generator"])
         env_seed = seed + 1_000_003 * int(state["resumes"] + 1)  # fresh starts, still reproducible
@@ -220,7 +221,7 @@ def train_dqn(
     start = time.perf_counter()
     last_report = start
     last_checkpoint = start
-    with _SigtermFlag() as sigterm:
+    with SigtermFlag() as sigterm:
         while log.done < episodes:
             obs = network_input(bounds, positions, env.now, clock)
             with torch.no_grad():

@@ -1,4 +1,4 @@
-"""Q-networks (paper Fig. 3): 2 hidden layers of 64, plain or dueling (V + A - mean A)."""
+"""Q-networks (paper Fig. 3): 2 hidden layers of 64, plain or dueling (V + A - mean A), optionally with LayerNorm (PQN)."""
 
 from __future__ import annotations
 
@@ -13,12 +13,14 @@ from app.domain.fields.base import Bounds
 class QNetwork(nn.Module):
     """Position (2,) normalised to [-1, 1], and on time-varying fields the normalised time (``n_inputs`` 3) -> 16 Q-values."""
 
-    def __init__(self, n_actions: int = 16, hidden: int = 64, n_hidden: int = 2, dueling: bool = False, n_inputs: int = 2) -> None:
+    def __init__(
+        self, n_actions: int = 16, hidden: int = 64, n_hidden: int = 2, dueling: bool = False, n_inputs: int = 2, layer_norm: bool = False
+    ) -> None:
         super().__init__()
         layers: list[nn.Module] = []
         width = n_inputs
         for _ in range(n_hidden):
-            layers += [nn.Linear(width, hidden), nn.ReLU()]
+            layers += [nn.Linear(width, hidden), *([nn.LayerNorm(hidden)] if layer_norm else []), nn.ReLU()]
             width = hidden
         self.dueling = dueling
         if dueling:
@@ -48,6 +50,7 @@ class QNetwork(nn.Module):
 
         linears = [m for m in self.body if isinstance(m, nn.Linear)]
         layers = [(arr(m.weight), arr(m.bias)) for m in linears]
+        norms = [(arr(m.weight), arr(m.bias)) for m in self.body if isinstance(m, nn.LayerNorm)]
         head = {}
         if self.dueling:
             head = {
@@ -56,4 +59,4 @@ class QNetwork(nn.Module):
                 "wa": arr(self.advantage.weight),
                 "ba": arr(self.advantage.bias),
             }
-        return NetworkPolicy(layers, bounds, self.dueling, head, dict(meta))
+        return NetworkPolicy(layers, bounds, self.dueling, head, dict(meta), norms)

@@ -12,6 +12,9 @@ A policy file is a NumPy ``.npz`` archive:
   stream as ``wv, bv`` and the advantage stream as ``wa, ba`` after the shared layers. A
   network trained on a time-varying field has a third input, the time normalised to [-1, 1]
   over ``meta.time_input`` {origin, span} (s; clamped outside), and ``w0`` of shape (hidden, 3).
+  A network with LayerNorm (``pqn``) stores each hidden layer's gain and offset as ``ln_w0,
+  ln_b0, ...``: after hidden layer n, ``h = (h - mean) / sqrt(var + 1e-5) * ln_wn + ln_bn``
+  (mean and variance over the layer's units), then the ReLU.
 
 Greedy actions need only NumPy, so the API can serve routes without torch.
 """
@@ -33,6 +36,8 @@ from app.domain.fields.base import Bounds, FloatArray
 from app.domain.navigation import kernels as k
 from app.domain.navigation.paths import Trace
 from app.domain.navigation.world import World
+
+LAYER_NORM_EPS = 1e-5  # torch.nn.LayerNorm's default
 
 
 def cell_index(bounds: Bounds, shape: tuple[int, int], positions: FloatArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -151,6 +156,8 @@ class NetworkPolicy:
     dueling: bool = False
     head: dict[str, FloatArray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    norms: list[tuple[FloatArray, FloatArray]] = field(default_factory=list)
+    """LayerNorm (gain, offset) of each hidden layer, or none."""
 
     @property
     def time_input(self) -> tuple[float, float] | None:
@@ -163,6 +170,9 @@ class NetworkPolicy:
         h = network_input(self.bounds, positions, times, self.time_input).astype(np.float64)
         for n, (w, b) in enumerate(self.layers):
             h = h @ w.T + b
+            if n < len(self.norms):
+                gain, offset = self.norms[n]
+                h = (h - h.mean(axis=1, keepdims=True)) / np.sqrt(h.var(axis=1, keepdims=True) + LAYER_NORM_EPS) * gain + offset
             if self.dueling or n < len(self.layers) - 1:
                 h = np.maximum(h, 0.0)
         if not self.dueling:
@@ -178,6 +188,8 @@ class NetworkPolicy:
         out: dict[str, np.ndarray] = {}
         for n, (w, b) in enumerate(self.layers):
             out[f"w{n}"], out[f"b{n}"] = w, b
+        for n, (gain, offset) in enumerate(self.norms):
+            out[f"ln_w{n}"], out[f"ln_b{n}"] = gain, offset
         out.update(self.head)
         return out
 
@@ -208,7 +220,9 @@ def policy_from_bytes(data: bytes) -> AnyPolicy:
         n_layers = sum(1 for name in archive.files if name.startswith("w") and name[1:].isdigit())
         layers = [(archive[f"w{n}"].astype(np.float64), archive[f"b{n}"].astype(np.float64)) for n in range(n_layers)]
         head = {name: archive[name].astype(np.float64) for name in ("wv", "bv", "wa", "ba") if name in archive.files}
-        return NetworkPolicy(layers, bounds, bool(meta.get("dueling")), head, meta)
+        n_norms = sum(1 for name in archive.files if name.startswith("ln_w"))
+        norms = [(archive[f"ln_w{n}"].astype(np.float64), archive[f"ln_b{n}"].astype(np.float64)) for n in range(n_norms)]
+        return NetworkPolicy(layers, bounds, bool(meta.get("dueling")), head, meta, norms)
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
         raise InvalidInput("policy", f"not a FlowRoute policy file ({exc})") from exc
 

@@ -1,11 +1,11 @@
-"""One entry point for all four learners: ``train(world, algorithm, reward, ...)``."""
+"""One entry point for every learner (the paper's four and PQN): ``train(world, algorithm, reward, ...)``."""
 
 from __future__ import annotations
 
 from dataclasses import fields
 from typing import TYPE_CHECKING, Any
 
-from app.domain.algorithms.dqn_config import DQNConfig
+from app.domain.algorithms.dqn_config import DQNConfig, PQNConfig
 from app.domain.algorithms.progress import ProgressCallback, TrainResult
 from app.domain.algorithms.tabular import TabularConfig, train_tabular
 from app.domain.data_span import check_window_in_data
@@ -23,18 +23,20 @@ class Algorithm(Choice):
     QLEARNING = "qlearning"
     DQN = "dqn"
     DUELING_DQN = "dueling_dqn"
+    PQN = "pqn"
+    """The DQN family's network trained online on hundreds of vessels at once (``pqn``)."""
 
     @property
     def is_tabular(self) -> bool:
         return self in (Algorithm.SARSA, Algorithm.QLEARNING)
 
 
-Config = TabularConfig | DQNConfig
+Config = TabularConfig | DQNConfig | PQNConfig
 
 
 def make_config(algorithm: Algorithm, overrides: dict[str, Any] | None = None) -> Config:
     """The paper's defaults for ``algorithm`` with ``overrides`` applied (unknown keys rejected)."""
-    cls: type[TabularConfig] | type[DQNConfig] = TabularConfig if algorithm.is_tabular else DQNConfig
+    cls: type[Config] = TabularConfig if algorithm.is_tabular else PQNConfig if algorithm is Algorithm.PQN else DQNConfig
     known = {f.name: f.type for f in fields(cls)}
     values = dict(overrides or {})
     for key, value in values.items():
@@ -81,6 +83,10 @@ def train(
     window = check_window_in_data(departure_window, world.flow)  # an absurd window trained on a frozen or empty field
     if isinstance(config, TabularConfig):
         return train_tabular(world, reward, episodes, seed, algorithm is Algorithm.SARSA, config, callback, window)
+    if isinstance(config, PQNConfig):
+        from app.domain.algorithms.pqn import train_pqn
+
+        return train_pqn(world, reward, episodes, seed, config, callback, device, checkpoint, window)
     from app.domain.algorithms.dqn import train_dqn
 
     dueling = algorithm is Algorithm.DUELING_DQN
