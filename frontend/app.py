@@ -22,6 +22,7 @@ import viser
 
 from frontend import geometry as geo
 from frontend.client import ApiError, FlowRouteClient
+from frontend.departures import DeparturesPanel
 from frontend.gui import Gui
 from frontend.scene import Scene, move_camera
 from frontend.state import ViewerState, field_label
@@ -40,6 +41,7 @@ class Viewer:
         self.gui = Gui(server)
         self.scene = Scene(server, self.gui.layer_on)
         self._wire()
+        self.departures = DeparturesPanel(self, self._guarded, self._on_time_choice)
         self.reload_fields()
         self._poller = threading.Thread(target=self._poll, name="viewer-poll", daemon=True)
         self._poller.start()

@@ -48,6 +48,10 @@ def _error_message(response: httpx.Response) -> str:
     return str(detail)
 
 
+SWEEP_TIMEOUT_S = 600.0
+"""A departure sweep plans every departure: it may take minutes on a large field."""
+
+
 class FlowRouteClient:
     """Typed calls for the endpoints the viewer uses; one pooled connection per process."""
 
@@ -106,6 +110,11 @@ class FlowRouteClient:
         body = self._request("POST", f"/v1/jobs/{job_id}/paths", json=payload)
         paths: list[JSON] = body["paths"]
         return paths
+
+    def departures(self, field_id: str, body: Mapping[str, Any]) -> JSON:
+        """``POST /v1/fields/{id}/departures``: every departure's route, ``best`` and ``latest`` per start."""
+        answer: JSON = self._request("POST", f"/v1/fields/{field_id}/departures", json=dict(body), timeout=SWEEP_TIMEOUT_S)
+        return answer
 
     def plan(
         self,

@@ -2,8 +2,8 @@
 
 The lattice is built once here and every departure is one task: on Ray when this process runs
 it (the embedded worker starts it for its first job, or RAY_ADDRESS joined a cluster: its CPUs are
-the service's compute), otherwise on a pool of spawned processes (the API process has threads
-running, so it must not fork). A request does not start Ray itself: a local Ray takes seconds to
+the service's compute), otherwise on this process's pool of spawned workers, kept warm between
+requests (the API process has threads running, so it must not fork). A request does not start Ray itself: a local Ray takes seconds to
 start and can fail to on a shared host, and a route query should not wait on either. The request is
 refused up front (422 naming ``window`` or ``every``) when its departures would pass the
 service's work limit.
@@ -12,12 +12,15 @@ service's work limit.
 from __future__ import annotations
 
 import logging
+import threading
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from typing import Any
 
 from sqlalchemy.orm import Session
 
 from app.domain.algorithms.cancel import CancelFlag
-from app.domain.algorithms.departures import SweepRequest, check_sweep, parse_every, run_pool, sweep_answer
+from app.domain.algorithms.departures import SweepRequest, check_sweep, default_workers, parse_every, run_on_executor, sweep_answer
 from app.domain.algorithms.timed import TimedPlanner
 from app.domain.algorithms.work import timed_search_work
 from app.domain.errors import InvalidInput
@@ -70,7 +73,21 @@ def run_departures(planner: TimedPlanner, request: SweepRequest, cancel: CancelF
         from workers.sweeps import run_on_ray
 
         return run_on_ray(planner, request, cancel)
-    return run_pool(planner, request, start_method="spawn", cancel=cancel)
+    return run_on_executor(sweep_pool(), planner, request, cancel)
+
+
+_POOL: ProcessPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+
+
+def sweep_pool() -> ProcessPoolExecutor:
+    """The process's pool of sweep workers, started on the first sweep and kept (its workers stay imported and
+    compiled); spawned, not forked: the API process has threads running."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ProcessPoolExecutor(default_workers(), mp_context=get_context("spawn"))
+        return _POOL
 
 
 def field_departures(

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
 import re
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, wait
+from concurrent.futures import Executor, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any
@@ -156,6 +157,27 @@ def run_pool(
                 pool.shutdown(wait=False, cancel_futures=True)
                 cancel.check()
         return [f.result() for f in futures]
+
+
+def _blob_task(planner_bytes: bytes, starts: FloatArray, departure: float, arrive_by: float | None) -> list[PathResult]:
+    """A task of a long-lived pool: the planner comes pickled (once per request, unpickled per task in milliseconds)."""
+    return route_departure(pickle.loads(planner_bytes), starts, departure, arrive_by)
+
+
+def run_on_executor(
+    executor: Executor, planner: TimedPlanner, request: SweepRequest, cancel: CancelFlag | None = None
+) -> list[list[PathResult]]:
+    """Every departure's routes on a long-lived pool (the service's, whose workers stay warm: imported and
+    compiled once); the lattice is built once here and sent pickled. ``Cancelled`` once ``cancel`` is set
+    (departures not started are dropped)."""
+    blob = pickle.dumps(planner)
+    futures = [executor.submit(_blob_task, blob, request.starts, d, request.arrive_by) for d in request.departures]
+    while wait(futures, timeout=0.2).not_done:
+        if cancel is not None and cancel.is_set:
+            for f in futures:
+                f.cancel()
+            cancel.check()
+    return [f.result() for f in futures]
 
 
 def _arrives(path: PathResult, arrive_by: float | None) -> bool:
