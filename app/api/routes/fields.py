@@ -22,10 +22,12 @@ from app.api.middleware import MULTIPART_TYPE, media_type
 from app.domain.algorithms.cancel import CancelFlag
 from app.domain.errors import InvalidInput
 from app.schemas.common import MAX_OFFSET, ListOf
+from app.schemas.departures import DeparturesOut, DeparturesRequest
 from app.schemas.fields import FieldCreate, FieldPublic, GridOut, PlanRequest
 from app.schemas.paths import PathsOut
 from app.services import fields as svc
 from app.services import gridded
+from app.services.departures import field_departures
 from app.services.fields import MAX_GRID_SAMPLES
 from app.services.limits import check_obstacles
 from app.storage.models import FieldRecord
@@ -194,3 +196,16 @@ async def plan(
         return route_document(routes.field_plan(session, field_id, body, cancel), fmt, "planner", {"strategy": body.strategy})
 
     return await unless_client_gone(request, answer, f"POST /plan on field {field_id}")
+
+
+@router.post("/{field_id}/departures", response_model=DeparturesOut)
+async def departures(field_id: str, body: DeparturesRequest, session: SessionDep, settings: SettingsDep, request: Request) -> Any:
+    """The best departure in a window: the time-dependent planner's route from each start at each departure
+    (``window``, every ``every``), in parallel; per start the least-effort one that arrives (``best``) and the
+    latest that meets ``arrive_by`` (``latest``). Stops if the client hangs up first."""
+
+    def answer(cancel: CancelFlag) -> Any:
+        check_obstacles(settings, body.obstacles)
+        return field_departures(session, settings, field_id, body, cancel)
+
+    return await unless_client_gone(request, answer, f"POST /departures on field {field_id}")
