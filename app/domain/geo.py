@@ -97,6 +97,8 @@ def lonlat_to_xy(frame: GeoFrame, lonlat: Any, field: str, many: bool = False) -
         lon, lat = _finite(pair[0], name), _finite(pair[1], name)
         if not -90.0 <= lat <= 90.0:
             raise InvalidInput(name, f"latitude {lat:g} is outside [-90, 90]")
+        if not -360.0 <= lon <= 360.0:
+            raise InvalidInput(name, f"longitude {lon:g} is outside [-360, 360] (-180..180 or 0..360)")
         # The wrapped longitude nearest the frame's centre, so 0-360 input lands in the box.
         out[i] = (frame.lon0 + wrap_lon(lon - frame.lon0), lat)
     return frame.to_xy(out)
@@ -137,6 +139,8 @@ def _ring(frame: GeoFrame | None, ring: Any, field: str) -> Polygon:
         if not isinstance(pos, (list, tuple)) or not 2 <= len(pos) <= 3:
             raise InvalidInput(f"{field}[{i}]", "a position is [lon, lat] or [lon, lat, altitude] ([x, y] m on a metric field)")
         positions.append((_finite(pos[0], f"{field}[{i}]"), _finite(pos[1], f"{field}[{i}]")))
+        if len(pos) == 3:
+            _finite(pos[2], f"{field}[{i}]")  # an altitude is ignored, but it must be one (RFC 7946: a number)
     if positions[0] != positions[-1]:
         raise InvalidInput(field, "a linear ring must be closed (its first and last positions equal)")
     xy = np.asarray(positions, dtype=np.float64) if frame is None else lonlat_to_xy(frame, positions, field, many=True)

@@ -8,7 +8,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from app.schemas.common import FiniteFloat, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
+from app.schemas.common import FiniteFloat, Integer, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
 
 
 class BoundsIn(Strict):
@@ -114,7 +114,7 @@ class PlanRequest(Strict):
     starts: list[Point] | None = Field(default=None, min_length=1, description="[[x, y], ...] m; or starts_lonlat.")
     starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
     goal_radius: PositiveFloat | None = None
-    max_steps: int | None = Field(default=None, ge=1, le=100_000, description="Default: 200, or from the data's resolution on gridded fields.")
+    max_steps: Integer | None = Field(default=None, ge=1, le=100_000, description="Default: 200, or from the data's resolution on gridded fields.")
     departure: str | FiniteFloat | None = Field(
         default=None, description="ISO-8601 time on a geographic field, seconds on a metric one; default: the field's first time."
     )

@@ -9,7 +9,7 @@ from pydantic import BaseModel, Field
 
 from app.domain.algorithms.training import Algorithm
 from app.domain.navigation.rewards import Reward
-from app.schemas.common import FiniteFloat, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
+from app.schemas.common import FiniteFloat, Integer, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
 from app.schemas.fields import FieldCreate
 
 
@@ -24,10 +24,10 @@ class Problem(Strict):
     vessel: VesselIn | None = None
     hyperparameters: dict[str, Any] = Field(default_factory=dict)
     goal_radius: PositiveFloat | None = None
-    max_steps: int | None = Field(
+    max_steps: Integer | None = Field(
         default=None, ge=1, le=100_000, description="Default: 200, or from the data's resolution on gridded fields."
     )
-    episodes: int | None = Field(
+    episodes: Integer | None = Field(
         default=None,
         ge=1,
         description="Default: 20,000, more on large gridded fields, times time_bins for a tabular learner (the answer says).",
@@ -43,13 +43,13 @@ class Problem(Strict):
 class JobCreate(Problem):
     algorithm: Algorithm
     reward: Reward = Reward.ENERGY
-    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    seed: Integer = Field(default=0, ge=0, le=2**31 - 1)
 
 
 class BatchCreate(Problem):
     algorithms: list[Algorithm] = Field(min_length=1)
     rewards: list[Reward] = Field(default_factory=lambda: [Reward.ENERGY], min_length=1)
-    seeds: int = Field(default=3, ge=1, le=100, description="Seeds 0 .. seeds-1 for every algorithm and reward.")
+    seeds: Integer = Field(default=3, ge=1, le=100, description="Seeds 0 .. seeds-1 for every algorithm and reward.")
 
 
 class Progress(BaseModel):

@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-from app.schemas.common import FiniteFloat, LonLat, Point, Strict
+from app.schemas.common import FiniteFloat, Integer, LonLat, Point, Strict
 
 DEPARTURE_DOC = "ISO-8601 time on a geographic field, seconds on a metric one; default: the field's first time."
 EFFORT_UNIT = "m^2/s"
@@ -50,7 +50,7 @@ class PathsRequest(Strict):
 
 
 class EvaluationRequest(Strict):
-    move_vortex: int = Field(ge=1, description="Vortex number (1-based) to move away from the others.")
+    move_vortex: Integer = Field(ge=1, description="Vortex number (1-based) to move away from the others.")
     percent: FiniteFloat = Field(description="Shift as a percentage of its distance to the others' centroid.")
     starts: list[Point] | None = Field(default=None, min_length=1, description="Default: the field's scenario starts.")
     starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")

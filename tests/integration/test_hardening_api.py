@@ -149,3 +149,38 @@ def test_learner_sizes_are_bounded_at_submission(api: httpx.Client) -> None:
     assert loc(batch) == ["body", "hyperparameters", "num_envs"], batch.text
     fits = api.post("/v1/jobs", json={**trip, "algorithm": "dqn", "hyperparameters": {"hidden": 256, "buffer_size": 1_000_000}})
     assert fits.status_code == 202, fits.text
+
+
+# -- coordinates, polygons and numbers the geometry cannot hold ----------------------------
+
+
+def test_overflowing_coordinates_touching_polygons_and_text_numbers_are_422s(api: httpx.Client) -> None:
+    """A polygon at +-1e300 around the field answered 200 "no route"; a self-touching polygon, a GeoJSON
+    position [x, y, "z"], "episodes": "100" and true for a number were accepted."""
+    field = unique_field(api, 18_500 + time.time() % 1)
+    trip = {"goal": [100, 50], "starts": [[10, 20]]}
+
+    def plan(**extra: Any) -> httpx.Response:
+        return api.post(f"/v1/fields/{field}/plan", json={**trip, **extra})
+
+    huge = 1e300
+    around = plan(obstacles=[[[-huge, -huge], [huge, -huge], [huge, huge], [-huge, huge]]])
+    assert loc(around) == ["body", "obstacles", 0] and "within 1e+09 m" in around.text
+    assert loc(plan(goal=[1e300, 50]))[:2] == ["body", "goal"]
+    touching = plan(obstacles=[[[40, 40], [60, 40], [60, 60], [50, 40], [40, 60]]])  # the vertex (50, 40) lies on the first edge
+    assert loc(touching) == ["body", "obstacles", 0] and "self-intersecting" in touching.text
+    ring = [[40, 40, 0], [60, 40, 0], [60, 60, "z"], [40, 60, 0], [40, 40, 0]]
+    altitude = plan(obstacles={"type": "Polygon", "coordinates": [ring]})
+    assert loc(altitude)[:3] == ["body", "obstacles", "coordinates"] and "finite number" in altitude.text
+    island = plan(obstacles=[[[40, 40], [60, 40], [60, 60], [40, 60]]])
+    assert island.status_code == 200 and island.json()["paths"][0]["reached"], island.text
+
+    job = {"field_id": field, "goal": [100, 50], "algorithm": "qlearning", "episodes": 10}
+    for key, value in (("episodes", "100"), ("seed", True), ("max_steps", "200"), ("goal", ["100", 50])):
+        refused = api.post("/v1/jobs", json={**job, key: value})
+        assert loc(refused)[:2] == ["body", key], refused.text
+        assert "must be a JSON number" in refused.text
+    speed = api.post("/v1/jobs", json={**job, "vessel": {"speed": "1"}})
+    assert loc(speed) == ["body", "vessel", "speed"]
+    as_float = api.post("/v1/jobs", json={**job, "episodes": 10.0, "goal": [100, 50.0]})  # JSON numbers, integral: accepted
+    assert as_float.status_code == 202 and as_float.json()["episodes"] == 10, as_float.text

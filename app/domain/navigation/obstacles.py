@@ -22,19 +22,50 @@ class LandSampler(Protocol):
     def is_land(self, points: FloatArray) -> NDArray[np.bool_]: ...
 
 
-def _segments_cross(p1: FloatArray, p2: FloatArray, q1: FloatArray, q2: FloatArray) -> bool:
-    """Proper or touching intersection of segments p1p2 and q1q2."""
+MAX_COORDINATE = 1e9
+"""m: a million kilometres, beyond any ocean. Past it a polygon's cross products lose every digit,
+and at 1e300 they overflowed: a polygon around the field answered "no route" instead of a 422."""
 
-    def orient(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
-        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
 
-    d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
-    d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
-    return (d1 * d2 < 0) and (d3 * d4 < 0)
+def _orient(p: FloatArray, q: FloatArray, r: FloatArray) -> FloatArray:
+    """Twice the signed area of (p, q, r), broadcast over leading axes: > 0 left turn, 0 collinear."""
+    return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+
+
+def _within(p: FloatArray, q: FloatArray, r: FloatArray) -> NDArray[np.bool_]:
+    """Whether r lies in the box spanned by p and q (on segment pq when the three are collinear)."""
+    return np.all((np.minimum(p, q) <= r) & (r <= np.maximum(p, q)), axis=-1)
+
+
+def _self_contact(poly: Polygon) -> str | None:
+    """Why a ring is not simple: two edges that are not neighbours cross or touch (a vertex on
+    another edge, a repeated vertex, a collinear overlap), or an edge doubles back on the one before."""
+    a, b = poly, np.roll(poly, -1, axis=0)  # edge i runs from a[i] to b[i]
+    ai, bi, aj, bj = a[:, None], b[:, None], a[None, :], b[None, :]
+    d1, d2, d3, d4 = _orient(aj, bj, ai), _orient(aj, bj, bi), _orient(ai, bi, aj), _orient(ai, bi, bj)
+    cross = (d1 * d2 < 0) & (d3 * d4 < 0)
+    touch = (
+        ((d1 == 0) & _within(aj, bj, ai)) | ((d2 == 0) & _within(aj, bj, bi)) | ((d3 == 0) & _within(ai, bi, aj)) | ((d4 == 0) & _within(ai, bi, bj))
+    )
+    k = len(poly)
+    i, j = np.triu_indices(k, 2)
+    apart = ~((i == 0) & (j == k - 1))  # neighbours through the closing edge
+    i, j = i[apart], j[apart]
+    if (hit := np.flatnonzero(cross[i, j] | touch[i, j])).size:
+        first = hit[0]
+        how = "cross" if cross[i[first], j[first]] else "touch"
+        return f"polygon is self-intersecting (edges {i[first]} and {j[first]} {how})"
+    nxt = np.roll(b, -1, axis=0)
+    back = (_orient(a, b, nxt) == 0) & (np.einsum("ij,ij->i", b - a, nxt - b) < 0)
+    if back.any():
+        vertex = (int(np.flatnonzero(back)[0]) + 1) % k
+        return f"polygon is self-intersecting (it doubles back on itself at vertex {vertex})"
+    return None
 
 
 def validate_polygon(field: str, vertices: object) -> Polygon:
-    """A simple polygon (k >= 3, finite, not self-intersecting) as a float array (k, 2)."""
+    """A simple polygon (k >= 3, finite, within ``MAX_COORDINATE``, no edge crossing or touching
+    another) as a float array (k, 2)."""
     try:
         poly = np.asarray(vertices, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -43,17 +74,18 @@ def validate_polygon(field: str, vertices: object) -> Polygon:
         raise InvalidInput(field, "must be a list of [x, y] vertices")
     if poly.shape[0] >= 2 and np.allclose(poly[0], poly[-1]):
         poly = poly[:-1]
+    if poly.shape[0] >= 2:
+        poly = poly[np.any(poly != np.roll(poly, 1, axis=0), axis=1)]  # a vertex given twice in a row is one vertex
     if poly.shape[0] < 3:
         raise InvalidInput(field, "a polygon needs at least 3 distinct vertices")
     if not np.all(np.isfinite(poly)):
         raise InvalidInput(field, "vertices must be finite numbers")
-    k = poly.shape[0]
-    for i in range(k):
-        for j in range(i + 2, k):
-            if i == 0 and j == k - 1:
-                continue  # adjacent through the closing edge
-            if _segments_cross(poly[i], poly[(i + 1) % k], poly[j], poly[(j + 1) % k]):
-                raise InvalidInput(field, f"polygon is self-intersecting (edges {i} and {j} cross)")
+    if np.abs(poly).max() > MAX_COORDINATE:
+        raise InvalidInput(field, f"vertices must lie within {MAX_COORDINATE:g} m of the frame's origin; got {np.abs(poly).max():g}")
+    if np.all(_orient(poly[0], poly[1], poly[2:]) == 0):
+        raise InvalidInput(field, "polygon has zero area (its vertices lie on one line)")
+    if (reason := _self_contact(poly)) is not None:
+        raise InvalidInput(field, reason)
     area = 0.5 * abs(np.dot(poly[:, 0], np.roll(poly[:, 1], -1)) - np.dot(poly[:, 1], np.roll(poly[:, 0], -1)))
     if area <= 0:
         raise InvalidInput(field, "polygon has zero area")
