@@ -1,0 +1,184 @@
+"""Launch decisions (issue 17): the departure sweep's time, the through-water cap, native-grid effort, arrive-by.
+
+    nice python -m bench.bench_launch                  # 11 departures x 3 starts, every table (a few minutes on 2 cores)
+    python -m bench.bench_launch --departures 3        # a quick look
+
+The field is a synthetic 30-day, 1/4-degree, 10 x 10 degree box written as a CMEMS file (daily
+uo/vo, the structure of ``subset()``; tests/unit/currents_files.py) with drifting eddies up to
+about 0.6 m/s, imported by the product like any NetCDF scenario. Measures:
+
+- the sweep (``flowroute departures``' code): one departure (3 starts, lattice built) against the
+  whole window sequentially and on a pool of processes (target: at most 4x one departure on 2 cores);
+- the cap: the largest through-water speed any route needs, against ``max_through_water``;
+- effort against an independent re-integration on the file's native grid (tests/unit/test_native_effort.py),
+  on this field's routes and on ../shared/data's GLORYS file (bench/native_effort.py, 0.5 and 2 m/s);
+- arrive-by: each start's best departure with and without the deadline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.domain.algorithms.departures import check_sweep, run_pool, run_sequential, sweep_answer
+from app.domain.algorithms.timed import TimedPlanner
+from app.domain.experiments import load_scenario
+from tests.unit import currents_files
+from tests.unit.test_native_effort import native_effort
+
+DAY = 86_400.0
+BBOX = [-50.0, -35.0, -40.0, -25.0]
+FIRST = "2024-01-01T12:00:00Z"
+SPEED, CAP = 1.0, 1.4
+GOAL = [-41.5, -26.5]
+STARTS = [[-49.0, -34.0], [-48.5, -27.0], [-42.0, -34.0]]
+
+
+def eddies(seed: int = 0) -> Any:
+    """``truth(lon, lat, level, step)`` of drifting Gaussian eddies (degrees, one step a day), for ``write_currents``."""
+    rng = np.random.default_rng(seed)
+    centres = np.column_stack([rng.uniform(-49, -41, 12), rng.uniform(-34, -26, 12)])
+    drift = rng.normal(0.0, 0.05, (12, 2)) * DAY / 111e3  # degrees a day
+    radius = rng.uniform(60e3, 150e3, 12)
+    strength = rng.choice([-1.0, 1.0], 12) * rng.uniform(0.3, 0.6, 12)
+
+    def truth(lon: np.ndarray, lat: np.ndarray, level: int = 0, step: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        u = np.zeros(np.shape(lon))
+        v = np.zeros(np.shape(lon))
+        for c, dr, r, s in zip(centres, drift, radius, strength, strict=True):
+            cx, cy = c + dr * step
+            dx = (np.asarray(lon) - cx) * 111e3 * np.cos(np.radians(np.asarray(lat)))
+            dy = (np.asarray(lat) - cy) * 111e3
+            g = s * np.exp(-(dx * dx + dy * dy) / (2 * r * r)) * np.exp(0.5)
+            u -= g * dy / r
+            v += g * dx / r
+        return u, v
+
+    return truth
+
+
+def write_field(folder: Path, days: int = 30) -> Path:
+    """The CMEMS-structured file: 1/4 degree over ``BBOX``, ``days`` daily snapshots, one depth level."""
+    currents_files.STEP = 0.25
+    currents_files.truth = eddies()
+    times = tuple(str(np.datetime64("2024-01-01T12:00") + np.timedelta64(d, "D")) for d in range(days))
+    return currents_files.write_currents(folder / "eddies-30d.nc", (BBOX[0], BBOX[2]), (BBOX[1], BBOX[3]), times=times, depths=(0.494025,))
+
+
+def scenario_file(folder: Path, nc: Path, days: int) -> Path:
+    last = str(np.datetime64("2024-01-01T12:00") + np.timedelta64(days - 1, "D")) + ":00Z"
+    spec = {
+        "name": "eddies-30d",
+        "field": {"netcdf": str(nc), "bbox": BBOX, "time": [FIRST, last]},
+        "vessel": {"speed": SPEED, "max_through_water": CAP},
+        "goal_lonlat": GOAL,
+        "starts_lonlat": STARTS,
+    }
+    path = folder / "eddies-30d.json"
+    path.write_text(json.dumps(spec))
+    return path
+
+
+def timed(work: Any) -> tuple[Any, float]:
+    start = time.perf_counter()
+    out = work()
+    return out, time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--departures", type=int, default=11, help="departures in the window, one a day from the data's first time")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--days", type=int, default=30)
+    parser.add_argument("--skip-glorys", action="store_true", help="skip the native-grid rows on ../shared/data's GLORYS file")
+    args = parser.parse_args()
+    folder = Path(tempfile.mkdtemp(prefix="bench-launch-"))
+    nc = write_field(folder, args.days)
+    scenario = load_scenario(scenario_file(folder, nc, args.days))
+    world = scenario.world
+    t0 = world.start_time
+    window = (t0, t0 + (args.departures - 1) * DAY)
+    deadline = t0 + 14 * DAY
+
+    warm = TimedPlanner(world)
+    warm.route(scenario.starts[0], t0)  # compile (or load numba's cache) before any timing
+
+    def one() -> Any:
+        planner = TimedPlanner(world)
+        return run_sequential(planner, check_sweep(planner, scenario.starts, (t0, t0), DAY))
+
+    _, one_s = timed(one)
+    planner = TimedPlanner(world)
+    request = check_sweep(planner, scenario.starts, window, DAY)
+    routes, seq_s = timed(lambda: run_sequential(TimedPlanner(world), request))
+    par_routes, par_s = timed(lambda: run_pool(TimedPlanner(world), request, args.workers))
+    same = all(a.effort == b.effort for ra, rb in zip(routes, par_routes, strict=True) for a, b in zip(ra, rb, strict=True))
+    answer = sweep_answer(par_routes, request, planner)
+    by = check_sweep(planner, scenario.starts, window, DAY, deadline)
+    by_answer = sweep_answer(run_pool(TimedPlanner(world), by, args.workers), by, planner)
+
+    n = len(request.departures) * len(scenario.starts)
+    print(
+        f"\nField: synthetic eddies, {args.days} daily snapshots, 1/4 degree, 10 x 10 degrees ({nc.stat().st_size / 1e6:.1f} MB CMEMS file);"
+    )
+    print(f"vessel {SPEED} m/s, max_through_water {CAP} m/s; {os.cpu_count()} cores (loaded: shared machine)\n")
+    print("| sweep | routes | seconds | x one departure | target |")
+    print("|---|---|---|---|---|")
+    print(f"| one departure ({len(scenario.starts)} starts, lattice built) | {len(scenario.starts)} | {one_s:.1f} | 1.0 | |")
+    print(f"| {len(request.departures)} departures, sequential | {n} | {seq_s:.1f} | {seq_s / one_s:.2f} | |")
+    ok = "met" if par_s <= 4 * one_s else "MISSED"
+    print(f"| {len(request.departures)} departures, {args.workers} processes | {n} | {par_s:.1f} | {par_s / one_s:.2f} | <= 4 ({ok}) |")
+    print(f"\nParallel routes identical to sequential: {same}\n")
+
+    entries = answer["departures"]
+    reached = [e for e in entries if e["reached"]]
+    need = max((e["max_through_water_speed"] for e in reached), default=0.0)
+    print("| cap | routes reached | largest through-water speed needed | within the cap |")
+    print("|---|---|---|---|")
+    print(f"| {CAP} m/s | {len(reached)} / {len(entries)} | {need:.3f} m/s | {need <= CAP + 1e-9} |\n")
+
+    errors = []
+    for e in reached:
+        native, _ = native_effort(e, SPEED, nc)
+        errors.append(e["effort"] / native - 1)
+    err = np.abs(np.asarray(errors))
+    print("| effort vs native-grid re-integration | routes | mean abs error | max abs error | target |")
+    print("|---|---|---|---|---|")
+    if len(err):
+        print(f"| timed routes | {len(err)} | {err.mean():.3%} | {err.max():.3%} | <= 1 % ({'met' if err.max() <= 0.01 else 'MISSED'}) |\n")
+
+    if not args.skip_glorys:
+        from bench.native_effort import native_effort_rows
+
+        print("| GLORYS (shared file), timed route | speed m/s | reported effort | native re-integration | diff |")
+        print("|---|---|---|---|---|")
+        for row in native_effort_rows():
+            print(f"| {row['start']} | {row['speed']} | {row['effort']:.4g} | {row['native']:.4g} | {row['diff_pct']:+.3f} % |")
+        print()
+
+    print(
+        f"| start | best departure | effort | arrival | best arriving by {by.arrive_by and _iso(by.arrive_by)} | effort | arrival | latest departure |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for i, start in enumerate(STARTS):
+        b, c, latest = answer["best"][i], by_answer["best"][i], by_answer["latest"][i]
+        cells = [f"{b['departure']} | {b['effort']:.4g} | {b['arrival']}" if b else "- | - | -"]
+        cells.append(f"{c['departure']} | {c['effort']:.4g} | {c['arrival']}" if c else "- | - | -")
+        print(f"| {start} | {cells[0]} | {cells[1]} | {latest['departure'] if latest else '-'} |")
+
+
+def _iso(seconds: float) -> str:
+    from app.domain.navigation.paths import format_time
+
+    return str(format_time(seconds, True))
+
+
+if __name__ == "__main__":
+    main()
