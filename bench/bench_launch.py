@@ -155,7 +155,7 @@ def main() -> None:
         print(f"| timed routes | {len(err)} | {err.mean():.3%} | {err.max():.3%} | <= 1 % ({'met' if err.max() <= 0.01 else 'MISSED'}) |\n")
 
     if not args.skip_glorys:
-        from bench.native_effort import native_effort_rows
+        from native_effort import native_effort_rows  # beside this file, as bench_abuse imports bench_service
 
         print("| GLORYS (shared file), timed route | speed m/s | reported effort | native re-integration | diff |")
         print("|---|---|---|---|---|")
