@@ -46,22 +46,27 @@ def cut_polyline(points: FloatArray, length: float, seg: FloatArray | None = Non
     return np.vstack([points[:i], cut]), False
 
 
-def scored(world: World, start: FloatArray, points: FloatArray, departure: float, reached: bool) -> PathResult:
-    """A route following ``points`` from ``departure`` at the vessel's speed, its effort integrated through time."""
+def scored(
+    world: World, start: FloatArray, points: FloatArray, departure: float, reached: bool, speeds: FloatArray | None = None
+) -> PathResult:
+    """A route following ``points`` from ``departure``, leg i at ground ``speeds[i]`` (default: the vessel's speed),
+    its effort integrated through time."""
     seg = world.ground_lengths(points) if len(points) > 1 else np.zeros(0)
     distance = float(seg.sum())
-    duration = distance / world.vessel.speed
+    duration = distance / world.vessel.speed if speeds is None else float((seg / speeds).sum())
     return PathResult(
         start=(float(start[0]), float(start[1])),
         reached=reached,
         steps=len(points) - 1,
-        effort=world.polyline_effort(points, departure) if len(points) > 1 else 0.0,
+        effort=world.polyline_effort(points, departure, speeds) if len(points) > 1 else 0.0,
         time=duration,
         distance=distance,
         points=points,
         departure=departure,
         beyond_data_s=world.beyond_data(departure, duration),
         geographic=is_geographic(world),
+        leg_speeds=speeds,
+        max_through_water_speed=world.route_need(points, departure, speeds),
     )
 
 
@@ -102,30 +107,43 @@ class StrategyPlanner:
     def route(self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> PathResult:
         return self.routes(np.asarray(start, dtype=np.float64)[None], departure, cancel)[0]
 
-    def routes(self, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> list[PathResult]:
-        """Every start's route leaving at ``departure``; ``Cancelled`` once ``cancel`` is set."""
+    def routes(
+        self, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
+    ) -> list[PathResult]:
+        """Every start's route leaving at ``departure`` (the ``timed`` strategy's arriving by ``arrive_by`` s);
+        ``Cancelled`` once ``cancel`` is set."""
         starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
         cancel = cancel or CancelFlag()
         t0 = self.world.departure_or_default(departure)
+        if arrive_by is not None and self.strategy is not Strategy.TIMED:
+            raise InvalidInput("arrive_by", "needs strategy timed (the time-dependent search meets the deadline)")
         if self.strategy is Strategy.TIMED:
             if self._timed is None:
                 self._timed = TimedPlanner(self.world, self.timed_config)
-            return self._timed.routes(starts, t0, cancel)
+            return self._timed.routes(starts, t0, cancel, arrive_by)
         if self.strategy is Strategy.STATIC:
             planner = self.snapshot_planner(t0)
             out = []
             for start in starts:
                 cancel.check()
                 plan = planner.route(start)
-                out.append(scored(self.world, start, plan.points, t0, plan.reached))
+                out.append(scored(self.world, start, plan.points, t0, plan.reached, plan.leg_speeds))
             return out
         return self._replan(starts, t0, cancel)
 
     def _replan(self, starts: FloatArray, t0: float, cancel: CancelFlag) -> list[PathResult]:
         """Every start in step: at each re-plan time one snapshot search, each start's route from where it is now."""
         leg = self.world.vessel.speed * self.replan_every
+        chooses = len(self.world.vessel.speed_set) > 1
         goal = np.asarray(self.world.goal, dtype=np.float64)
         traces = [start[None].copy() for start in starts]
+        legs: list[FloatArray] = [np.zeros(0) for _ in starts]  # each trace's leg speeds (vessels that choose speeds)
+
+        def speeds_of(i: int, more: FloatArray | None = None) -> FloatArray | None:
+            if not chooses:
+                return None
+            return legs[i] if more is None else np.concatenate([legs[i], more])
+
         done: dict[int, PathResult] = {}
         now = t0
         for _ in range(self.max_replans):
@@ -138,19 +156,28 @@ class StrategyPlanner:
                 points = traces[i]
                 plan = planner.route(points[-1])
                 if not plan.reached:
-                    done[i] = scored(self.world, starts[i], points, t0, False)
+                    done[i] = scored(self.world, starts[i], points, t0, False, speeds_of(i))
                 elif len(plan.points) == 1:  # within the goal disc: finish at the goal point like every planned route
-                    done[i] = scored(self.world, starts[i], np.vstack([points, goal]) if np.any(points[-1] != goal) else points, t0, True)
+                    at_goal = not np.any(points[-1] != goal)
+                    last_leg = None if at_goal else np.array([self.world.vessel.speed])
+                    done[i] = scored(
+                        self.world, starts[i], points if at_goal else np.vstack([points, goal]), t0, True, speeds_of(i, last_leg)
+                    )
                 elif self.world.flow.is_static:
-                    done[i] = scored(self.world, starts[i], np.vstack([points, plan.points[1:]]), t0, True)
+                    done[i] = scored(self.world, starts[i], np.vstack([points, plan.points[1:]]), t0, True, speeds_of(i, plan.leg_speeds))
                 else:
-                    head, last = cut_polyline(plan.points, leg, self.world.ground_lengths(plan.points))
+                    seg = self.world.ground_lengths(plan.points)
+                    if plan.leg_speeds is None:
+                        head, last = cut_polyline(plan.points, leg, seg)
+                    else:  # cut where ``replan_every`` s of the plan's own clock end
+                        head, last = cut_polyline(plan.points, self.replan_every, seg / plan.leg_speeds)
+                        legs[i] = np.concatenate([legs[i], plan.leg_speeds[: len(head) - 1]])
                     traces[i] = np.vstack([points, head[1:]])
                     if last:
-                        done[i] = scored(self.world, starts[i], traces[i], t0, True)
+                        done[i] = scored(self.world, starts[i], traces[i], t0, True, speeds_of(i))
             now += self.replan_every
         self._snapshot = None  # a replan's searches are not kept
-        return [done.get(i) or scored(self.world, starts[i], traces[i], t0, False) for i in range(len(starts))]
+        return [done.get(i) or scored(self.world, starts[i], traces[i], t0, False, speeds_of(i)) for i in range(len(starts))]
 
 
 def replan_count(world: World, replan_every: float = DEFAULT_REPLAN_EVERY) -> tuple[int, float]:
@@ -163,17 +190,17 @@ def replan_count(world: World, replan_every: float = DEFAULT_REPLAN_EVERY) -> tu
 
 
 def reference_routes(
-    world: World, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None
+    world: World, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
 ) -> list[PathResult]:
-    """The yardstick of every ``effort_ratio``: the time-dependent planner's routes.
+    """The yardstick of every ``effort_ratio``: the time-dependent planner's routes (arriving by ``arrive_by`` s).
 
-    On a static field its answers are the static planner's (tests), so the static planner's
-    single backward search, which serves any number of starts, stands in for it there.
+    On a static field without a deadline its answers are the static planner's (tests), so the static
+    planner's single backward search, which serves any number of starts, stands in for it there.
     """
-    if world.flow.is_static:
+    if world.flow.is_static and arrive_by is None:
         t0 = world.departure_or_default(departure)
         return [scored_plan(world, p, t0) for p in Planner(world).routes(starts)]
-    return TimedPlanner(world).routes(starts, departure, cancel)
+    return TimedPlanner(world).routes(starts, departure, cancel, arrive_by)
 
 
 def scored_plan(world: World, plan: PathResult, departure: float) -> PathResult:
@@ -185,12 +212,19 @@ def scored_plan(world: World, plan: PathResult, departure: float) -> PathResult:
 
 
 def plan_routes(
-    world: World, starts: FloatArray, strategy: Strategy, departure: float | None = None, cancel: CancelFlag | None = None
+    world: World,
+    starts: FloatArray,
+    strategy: Strategy,
+    departure: float | None = None,
+    cancel: CancelFlag | None = None,
+    arrive_by: float | None = None,
 ) -> list[PathResult]:
     """``strategy``'s routes, with ``effort_ratio`` relative to the time-dependent planner's (its work:
-    ``work.strategy_work``); ``Cancelled`` once ``cancel`` is set."""
+    ``work.strategy_work``); ``Cancelled`` once ``cancel`` is set. ``arrive_by`` (s) needs ``timed``."""
+    if arrive_by is not None and strategy is not Strategy.TIMED:
+        raise InvalidInput("arrive_by", "needs strategy timed (the time-dependent search meets the deadline)")
     if strategy is Strategy.TIMED or world.flow.is_static:
-        return reference_routes(world, starts, departure, cancel)
+        return reference_routes(world, starts, departure, cancel, arrive_by)
     paths = StrategyPlanner(world, strategy).routes(starts, departure, cancel)
     for path, ref in zip(paths, reference_routes(world, starts, departure, cancel), strict=True):
         path.effort_ratio = path.effort / ref.effort if path.reached and ref.reached and ref.effort > 0 else None
