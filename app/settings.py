@@ -70,7 +70,7 @@ class Settings(BaseSettings):
     cmems_password: SecretStr | None = Field(default=None, description="CMEMS password; unset = COPERNICUSMARINE_SERVICE_PASSWORD.")
     cmems_credentials_file: Path | None = Field(default=None, description="The toolbox's credentials file (`copernicusmarine login`).")
     cmems_deadline_seconds: float = Field(default=120.0, gt=0, description="A CMEMS fetch that takes longer is abandoned (504).")
-    max_field_cells: int = Field(default=250_000, ge=4, description="Cap on the native grid nodes of a gridded field (CMEMS or upload).")
+    max_field_cells: int = Field(default=250_000, ge=4, description="Cap on the native grid nodes of a gridded field (CMEMS or upload); a time window may hold 16 x this many values (nodes x steps), refused naming `time_end` before any value is read.")
     api_keys: str = Field(default="", description="Comma-separated API keys; when set, every POST/DELETE needs one as X-API-Key.")
     viewer_api_key: SecretStr | None = Field(
         default=None,

@@ -161,6 +161,8 @@ def flow_of(session: Session, record: FieldRecord) -> FlowField:
 def field_times(flow: FlowField) -> list[str | float]:
     """The snapshot times as the API shows them: ISO on geographic fields, seconds on metric ones."""
     times = flow.times if flow.times is not None else np.zeros(1)
+    if geo_frame(flow) is not None and np.all(times == np.round(times)):  # data's whole seconds: one numpy call for 100,000 steps
+        return [f"{t}Z" for t in np.datetime_as_string(times.astype(np.int64).astype("datetime64[s]"), unit="s")]
     return [format_time(float(t), geo_frame(flow) is not None) for t in times]
 
 
