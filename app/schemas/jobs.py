@@ -58,6 +58,11 @@ class Progress(BaseModel):
     smoothed_return: float | None
     goal_rate: float | None
     env_steps: int
+    episodes_per_second: float | None = Field(description="Episodes finished per second, measured over the worker's last ~10 s.")
+    eta_seconds: float | None = Field(
+        description="While running: seconds left, the episodes left times the last 100 episodes' mean length over the measured "
+        "steps per second (episodes shorten as the learner improves); null before the first episode ends and once the job has stopped."
+    )
 
 
 class JobPublic(BaseModel):

@@ -190,6 +190,8 @@ def job_public(job: JobRecord) -> dict[str, Any]:
             "smoothed_return": finite(job.smoothed_return),
             "goal_rate": finite(job.progress_goal_rate),
             "env_steps": job.env_steps,
+            "episodes_per_second": finite(job.episodes_per_second),
+            "eta_seconds": finite(job.eta_seconds) if job.status == JobStatus.RUNNING.value else None,
         },
         "attempts": job.attempts,
         "error": job.error,

@@ -158,6 +158,10 @@ class JobRecord(Base):
     env_steps: Mapped[int] = mapped_column(Integer, default=0)
     smoothed_return: Mapped[float | None] = mapped_column(Float)
     progress_goal_rate: Mapped[float | None] = mapped_column(Float)
+    episodes_per_second: Mapped[float | None] = mapped_column(Float)
+    """Measured over the worker's last reports (``algorithms.progress``)."""
+    eta_seconds: Mapped[float | None] = mapped_column(Float)
+    """Seconds left at the recent step rate and episode length, as of the last report."""
     error: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None]

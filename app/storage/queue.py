@@ -165,6 +165,10 @@ def _pid(worker_id: str) -> int:
     return int(tail) if tail.isdigit() else 0
 
 
+def _optional_float(value: Any) -> float | None:
+    return None if value is None else float(value)
+
+
 def record_progress(session: Session, worker_id: str, claim: Claim, progress: dict[str, Any]) -> bool:
     """Write a progress snapshot; False if the worker lost the job."""
     values = {
@@ -172,6 +176,8 @@ def record_progress(session: Session, worker_id: str, claim: Claim, progress: di
         "env_steps": int(progress["env_steps"]),
         "smoothed_return": float(progress["smoothed_return"]),
         "progress_goal_rate": float(progress["goal_rate"]),
+        "episodes_per_second": _optional_float(progress["episodes_per_second"]),
+        "eta_seconds": _optional_float(progress["eta_seconds"]),
     }
     return bool(session.execute(update(JobRecord).where(_fenced(worker_id, claim)).values(**values)).rowcount)  # type: ignore[attr-defined]
 

@@ -145,13 +145,16 @@ def test_cancel_running_job_stops_training(client: httpx.Client) -> None:
     field_id = unique_field(client, 0.3)
     job = client.post("/v1/jobs", json={"field_id": field_id, "goal": GOAL, "algorithm": "qlearning", "episodes": 400000}).json()
     assert client.post(f"/v1/jobs/{job['id']}/paths", json={"starts": STARTS}).status_code == 409
-    wait_for_job(client, job["id"], {"running"}, check=lambda j: j["progress"]["episodes_done"] > 0)
+    running = wait_for_job(client, job["id"], {"running"}, check=lambda j: j["progress"]["episodes_done"] > 0)["progress"]
+    # The measured speed and the time left ride with the progress (issue 20).
+    assert running["episodes_per_second"] > 0 and running["eta_seconds"] > 0
     started = time.monotonic()
     cancelled = client.delete(f"/v1/jobs/{job['id']}")
     assert cancelled.status_code == 200
     assert cancelled.json()["status"] == "cancelled", cancelled.json()
     assert time.monotonic() - started < 3.0
     assert cancelled.json()["progress"]["episodes_done"] < 400000
+    assert cancelled.json()["progress"]["eta_seconds"] is None  # nothing is left to wait for
     assert client.get(f"/v1/jobs/{job['id']}/policy").status_code == 409
     assert client.post(f"/v1/jobs/{job['id']}/paths", json={"starts": STARTS}).status_code == 409
 

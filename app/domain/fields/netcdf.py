@@ -436,7 +436,7 @@ def from_dataset(
         da = da.isel(cut).isel({d: 0 for d in extra})
         slices.append(_read(da.transpose(*((tname, lat_name, lon_name) if window else (lat_name, lon_name))), tname if window else None))
     u, v = slices
-    times = np.array([unix_seconds(t) for t in t_used]) if t_used else None
+    times = np.array(t_used, dtype="datetime64[s]").astype(np.int64).astype(np.float64) if t_used else None  # naive UTC -> UNIX s, one call
     flow = regrid(lon, lat, u, v, box, times, max_cells)
     speeds = np.hypot(flow.u, flow.v)
     meta = FieldMetadata(
