@@ -201,6 +201,9 @@ class ViewerState:
         """Routes leave at the shown time from now on: every route is asked again; returns the status line."""
         if self.time is None:
             return "This field has one time: routes leave at it."
+        if self.axis is not None and self.time > self.axis.snapshots[-1]:  # the API refuses a departure after the data
+            last = self.time_text(self.axis.snapshots[-1])
+            return f"Routes leave within the data only: move the slider to {last} or before (routes still leave at {self.time_text(self.departure)})."
         self.departure = self.time
         message = self.query_routes()
         return message or f"Routes leave at {self.time_text(self.departure)}."

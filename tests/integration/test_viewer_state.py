@@ -180,6 +180,8 @@ def test_a_field_with_several_times_is_drawn_and_routed_at_the_chosen_time(
     assert state.axis is not None and state.axis.last == max(latest, axis.last)  # the slider reaches every arrival
     assert state.set_time(state.axis.last)
     assert np.allclose([xy for xy, _ in state.vessels()], [p["points"][-1] for p in state.routes[job["id"]] + state.planner_routes])
+    if state.axis.last > state.axis.snapshots[-1]:  # past the data the API refuses a departure: the viewer says so, keeps its routes
+        assert "within the data only" in state.depart_at_shown_time() and state.departure == tl.to_seconds(JET_TIMES[1])
 
 
 def test_the_grid_at_a_time_and_its_refusals(api: FlowRouteClient, client: httpx.Client) -> None:
