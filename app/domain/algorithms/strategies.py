@@ -13,6 +13,7 @@ On a static field the three coincide up to lattice details.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -218,14 +219,42 @@ def plan_routes(
     departure: float | None = None,
     cancel: CancelFlag | None = None,
     arrive_by: float | None = None,
+    reference: list[PathResult] | None = None,
 ) -> list[PathResult]:
     """``strategy``'s routes, with ``effort_ratio`` relative to the time-dependent planner's (its work:
-    ``work.strategy_work``); ``Cancelled`` once ``cancel`` is set. ``arrive_by`` (s) needs ``timed``."""
+    ``work.strategy_work``); ``Cancelled`` once ``cancel`` is set. ``arrive_by`` (s) needs ``timed``.
+    ``reference``: those time-dependent routes when the caller has them already (``plan_all``)."""
     if arrive_by is not None and strategy is not Strategy.TIMED:
         raise InvalidInput("arrive_by", "needs strategy timed (the time-dependent search meets the deadline)")
     if strategy is Strategy.TIMED or world.flow.is_static:
+        if reference is not None and arrive_by is None:
+            return [replace(p, extra=dict(p.extra)) for p in reference]
         return reference_routes(world, starts, departure, cancel, arrive_by)
     paths = StrategyPlanner(world, strategy).routes(starts, departure, cancel)
-    for path, ref in zip(paths, reference_routes(world, starts, departure, cancel), strict=True):
+    for path, ref in zip(paths, reference if reference is not None else reference_routes(world, starts, departure, cancel), strict=True):
         path.effort_ratio = path.effort / ref.effort if path.reached and ref.reached and ref.effort > 0 else None
     return paths
+
+
+ALL = "all"
+"""``--strategy all`` (CLI) / ``"strategy": "all"`` (``/plan``): every strategy's routes in one answer."""
+ALL_ORDER = (Strategy.STATIC, Strategy.REPLAN, Strategy.TIMED)
+
+
+def plan_all(
+    world: World,
+    starts: FloatArray,
+    departure: float | None = None,
+    cancel: CancelFlag | None = None,
+    timed: list[PathResult] | None = None,
+) -> dict[Strategy, list[PathResult]]:
+    """The routes of ``static``, ``replan`` and ``timed`` from each start (each with ``extra["strategy"]``), on one
+    ``timed`` search (``timed``: those routes when the caller has them): it is both ``timed``'s answer and the
+    yardstick of the others' ``effort_ratio`` (asked one by one, ``static`` and ``replan`` each run it again)."""
+    timed = timed if timed is not None else reference_routes(world, starts, departure, cancel)
+    out = {s: plan_routes(world, starts, s, departure, cancel, reference=timed) for s in ALL_ORDER[:2]}
+    out[Strategy.TIMED] = timed
+    for strategy, paths in out.items():
+        for path in paths:
+            path.extra["strategy"] = strategy.value
+    return out
