@@ -9,6 +9,8 @@ import secrets
 import signal
 import sys
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any, NoReturn
 
 from pydantic import SecretStr
@@ -46,14 +48,41 @@ def cmd_serve(args: argparse.Namespace) -> int:
         )
         logging.getLogger("flowroute.serve").info("viewer on %s", viewer.url)
     try:
-        uvicorn.run(
-            create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False, timeout_graceful_shutdown=1,
-            timeout_keep_alive=settings.keep_alive_seconds,
-        )  # fmt: skip
+        with _stop_signals_end_cleanly():
+            uvicorn.run(
+                create_app(settings), host=args.host, port=args.port, log_level="warning", access_log=False, timeout_graceful_shutdown=1,
+                timeout_keep_alive=settings.keep_alive_seconds,
+            )  # fmt: skip
     finally:
         if viewer is not None:
             viewer.stop()
     _exit_now()
+
+
+class _Stopped(Exception):
+    """SIGTERM or SIGINT, after uvicorn's own graceful shutdown."""
+
+
+@contextmanager
+def _stop_signals_end_cleanly() -> Iterator[None]:
+    """A SIGTERM or SIGINT that uvicorn has served by shutting down ends `serve` with status 0.
+
+    uvicorn restores the handlers it found and raises the signal again once it has shut down;
+    with the default handlers in place a SIGTERM then killed the process (status -15, where the
+    docs promise 0). The handlers it finds are these, which end the run instead.
+    """
+
+    def stopped(_signum: int, _frame: Any) -> None:
+        raise _Stopped
+
+    previous = {sig: signal.signal(sig, stopped) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    except _Stopped:
+        pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _exit_now() -> NoReturn:

@@ -9,6 +9,7 @@ attack from the issue and failed on the code before its fix.
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import threading
 import time
@@ -184,3 +185,19 @@ def test_overflowing_coordinates_touching_polygons_and_text_numbers_are_422s(api
     assert loc(speed) == ["body", "vessel", "speed"]
     as_float = api.post("/v1/jobs", json={**job, "episodes": 10.0, "goal": [100, 50.0]})  # JSON numbers, integral: accepted
     assert as_float.status_code == 202 and as_float.json()["episodes"] == 10, as_float.text
+
+
+# -- serve's exit status -------------------------------------------------------------------
+
+
+def test_serve_exits_0_after_a_clean_sigterm_shutdown(tmp_path: Path) -> None:
+    """The docs promise 0; uvicorn re-raised the signal after its shutdown and the process died of it (-15)."""
+    db = Database("sqlite", tmp_path)
+    env = {**FAST, "DATABASE_URL": db.url, "FLOWROUTE_EMBEDDED_WORKER": "false", "FLOWROUTE_DEMO_FIELD": "false"}
+    server = Server(env, tmp_path / "server.log")
+    try:
+        server.proc.send_signal(signal.SIGTERM)
+        assert server.proc.wait(20) == 0, server.log.read_text()[-2000:]
+        assert "shut down" in server.log.read_text()  # the lifespan's end ran: a clean shutdown, not a kill
+    finally:
+        server.kill()
