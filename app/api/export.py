@@ -1,8 +1,8 @@
-"""Route documents on the API: ``?format=json|geojson|gpx`` or the ``Accept`` header picks the
-format; GeoJSON and GPX are rendered by the domain's ``render_routes`` (the CLI's exporter).
+"""Route documents on the API: ``?format=json|geojson|gpx|rtz`` or the ``Accept`` header picks the
+format; GeoJSON, GPX and RTZ are rendered by the domain's ``render_routes`` (the CLI's exporter).
 
 ``?format=`` wins over ``Accept``; without either (or with ``*/*``) the answer is the usual
-JSON ``{"paths": [...]}``. GPX on a metric field is a 422 naming ``format``.
+JSON ``{"paths": [...]}``. GPX or RTZ on a metric field, and RTZ of several routes, are a 422 naming ``format``.
 """
 
 from __future__ import annotations
@@ -21,14 +21,17 @@ from app.domain.routes import Route
 from app.schemas.paths import UNITS
 
 FormatQuery = Annotated[
-    Literal["json", "geojson", "gpx"] | None,
-    Query(alias="format", description="json (default), geojson (application/geo+json) or gpx (application/gpx+xml, geographic fields)"),
+    Literal["json", "geojson", "gpx", "rtz"] | None,
+    Query(
+        alias="format",
+        description="json (default), geojson (application/geo+json), gpx (application/gpx+xml) or rtz (RTZ 1.2, one route); gpx and rtz on geographic fields",
+    ),
 ]
 
 ROUTE_DOCUMENTS: dict[int | str, dict[str, Any]] = {
     200: {
-        "description": "the routes: JSON by default, GeoJSON or GPX 1.1 by ?format= or Accept",
-        "content": {MEDIA_TYPES[RouteFormat.GEOJSON]: {}, MEDIA_TYPES[RouteFormat.GPX]: {}},
+        "description": "the routes: JSON by default, GeoJSON, GPX 1.1 or RTZ 1.2 by ?format= or Accept",
+        "content": {MEDIA_TYPES[RouteFormat.GEOJSON]: {}, MEDIA_TYPES[RouteFormat.GPX]: {}, MEDIA_TYPES[RouteFormat.RTZ]: {}},
     }
 }
 """OpenAPI for the two route endpoints: the extra media types they answer with."""

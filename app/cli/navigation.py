@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # numba, scipy and torch load only when a command runs, so --
 # written out so that building the parser imports none of the compiled modules.
 ALGORITHMS = ("sarsa", "qlearning", "dqn", "dueling_dqn", "pqn")
 REWARDS = ("energy", "lan")
-ROUTE_FORMATS = ("json", "geojson", "gpx")
+ROUTE_FORMATS = ("json", "geojson", "gpx", "rtz")
 
 
 def _point_arg(text: str) -> tuple[float, float]:
@@ -348,7 +348,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def _add_format(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--format", choices=ROUTE_FORMATS, help="print the routes as json, geojson or gpx (gpx: geographic fields only)")
+    p.add_argument("--format", choices=ROUTE_FORMATS, help="print the routes as json, geojson, gpx or rtz (gpx, rtz: geographic fields only; rtz: one route)")
     p.add_argument("--json", dest="format", action="store_const", const="json", help="alias of --format json")
 
 

@@ -1,12 +1,12 @@
-"""Routes out of FlowRoute: JSON, GeoJSON (RFC 7946) and GPX 1.1, for GIS tools and chart plotters.
+"""Routes out of FlowRoute: JSON, GeoJSON (RFC 7946), GPX 1.1 and RTZ 1.2, for GIS tools, chart plotters and ECDIS.
 
 One entry point, :func:`render_routes`, serves the CLI (``--format``) and the API (``?format=``
 or ``Accept``): it takes the routes as ``Route`` values (``app.domain.routes``, built once by
 the rollout or the planner) and returns the document and its media type; no writer recomputes
 or parses back what the value holds. Coordinates are lon/lat for routes on a geographic field
 and meters of the local frame otherwise; each GeoJSON feature states which in its ``crs`` and
-``units`` properties. GPX has no metric mode, so it is refused for meter routes: a chart
-plotter would put them off the coast of Africa.
+``units`` properties. GPX and RTZ have no metric mode, so they are refused for meter routes: a
+chart plotter would put them off the coast of Africa.
 """
 
 from __future__ import annotations
@@ -23,6 +23,10 @@ from app.domain.fields.base import FloatArray
 from app.domain.routes import Route
 
 GPX_NS = "http://www.topografix.com/GPX/1/1"
+RTZ_NS = "http://www.cirm.org/RTZ/1/2"
+"""RTZ 1.2 (IEC 61174:2015 ed. 4 amendment), the route exchange format of ECDIS."""
+FLOWROUTE_NS = "urn:flowroute:rtz:1"
+"""The namespace of the elements inside FlowRoute's RTZ extension."""
 
 GEOGRAPHIC_CRS = {"crs": "OGC:CRS84", "units": "degree"}
 """Lon/lat on WGS 84, longitude first: the only CRS RFC 7946 allows."""
@@ -37,6 +41,7 @@ class RouteFormat(Choice):
     JSON = "json"
     GEOJSON = "geojson"
     GPX = "gpx"
+    RTZ = "rtz"
 
     @classmethod
     def field_name(cls) -> str:
@@ -52,6 +57,7 @@ MEDIA_TYPES = {
     RouteFormat.JSON: "application/json",
     RouteFormat.GEOJSON: "application/geo+json",
     RouteFormat.GPX: "application/gpx+xml",
+    RouteFormat.RTZ: "application/vnd.cirm.rtz+xml",
 }
 
 
@@ -153,6 +159,71 @@ def to_gpx(routes: list[Route], algorithm: str | None = None) -> str:
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
+def to_rtz(routes: list[Route], algorithm: str | None = None) -> str:
+    """RTZ 1.2 of one route: waypoints where it turns (``Route.thinned``), unique ids 1..n, rhumb-line legs
+    (straight in the conformal frame), and a ``calculated`` schedule with each waypoint's ETA on the route's
+    clock. The route extension states the thinning's effort error and the bound it was held to.
+
+    Raises ``InvalidInput("format", ...)`` unless there is exactly one route and it carries lon/lat.
+    """
+    if not is_geographic(routes):
+        raise InvalidInput("format", "RTZ needs lon/lat: only routes on a geographic (CMEMS) field can be exported as rtz; use geojson")
+    if len(routes) != 1:
+        raise InvalidInput("format", f"an RTZ file holds one route; ask for one start (got {len(routes)})")
+    (route,) = routes
+    thin = route.thinned
+    lonlat = np.round(_coordinates(route, True), 7)[thin.keep]
+    times = route.times[thin.keep]
+    path = route.path
+    ET.register_namespace("", RTZ_NS)
+    ET.register_namespace("flowroute", FLOWROUTE_NS)
+    root = ET.Element(f"{{{RTZ_NS}}}route", {"version": "1.2"})
+    status = "calculated by FlowRoute" + ("" if path.reached else f"; does not reach the goal: {route.reason}")
+    ET.SubElement(
+        root,
+        f"{{{RTZ_NS}}}routeInfo",
+        {"routeName": f"FlowRoute {algorithm or 'route'}", "routeAuthor": "FlowRoute", "routeStatus": status},
+    )
+    waypoints = ET.SubElement(root, f"{{{RTZ_NS}}}waypoints")
+    for n, (lon, lat) in enumerate(lonlat, start=1):
+        waypoint = ET.SubElement(waypoints, f"{{{RTZ_NS}}}waypoint", {"id": str(n), "revision": "0", "name": f"WP{n:03d}"})
+        ET.SubElement(waypoint, f"{{{RTZ_NS}}}position", {"lat": f"{lat:.7f}", "lon": f"{lon:.7f}"})
+        if n > 1:  # a waypoint's leg is the one that arrives at it
+            ET.SubElement(waypoint, f"{{{RTZ_NS}}}leg", {"geometryType": "Loxodrome"})
+    schedule = ET.SubElement(ET.SubElement(root, f"{{{RTZ_NS}}}schedules"), f"{{{RTZ_NS}}}schedule", {"id": "1", "name": "FlowRoute ETA"})
+    calculated = ET.SubElement(schedule, f"{{{RTZ_NS}}}calculated")
+    for n, t in enumerate(times, start=1):
+        ET.SubElement(calculated, f"{{{RTZ_NS}}}scheduleElement", {"waypointId": str(n), ("etd" if n == 1 else "eta"): iso_utc(t)})
+    extension = ET.SubElement(
+        ET.SubElement(root, f"{{{RTZ_NS}}}extensions"),
+        f"{{{RTZ_NS}}}extension",
+        {"manufacturer": "FlowRoute", "name": "effort", "version": "1.0"},
+    )
+    ET.SubElement(
+        extension,
+        f"{{{FLOWROUTE_NS}}}effort",
+        {
+            "unit": "m^2/s (time integral of the squared through-water speed)",
+            "route": f"{thin.full_effort:.6f}",
+            "waypoints": f"{thin.effort:.6f}",
+            "relativeError": f"{thin.error:.6g}",
+            "bound": f"{thin.bound:g}",
+        },
+    )
+    ET.SubElement(
+        extension,
+        f"{{{FLOWROUTE_NS}}}thinning",
+        {
+            "points": str(len(route.points)),
+            "waypoints": str(len(thin.keep)),
+            "toleranceM": f"{thin.tolerance_m:.3f}",
+            "method": "Douglas-Peucker in the frame, no leg across land",
+        },
+    )
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
 def render_routes(
     routes: list[Route], fmt: RouteFormat | str, algorithm: str | None = None, geographic: bool | None = None
 ) -> tuple[str, str]:
@@ -168,6 +239,6 @@ def render_routes(
         content = json.dumps(to_geojson(routes, algorithm, geographic))
     else:
         if geographic is False:
-            raise InvalidInput("format", "GPX needs lon/lat; it cannot carry metric coordinates")
-        content = to_gpx(routes, algorithm)
+            raise InvalidInput("format", f"{kind.value.upper()} needs lon/lat; it cannot carry metric coordinates")
+        content = to_gpx(routes, algorithm) if kind is RouteFormat.GPX else to_rtz(routes, algorithm)
     return content, MEDIA_TYPES[kind]

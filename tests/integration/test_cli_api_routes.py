@@ -1,5 +1,5 @@
 """One route, one answer: the real CLI and a real server give equal route objects (same keys, same
-numbers) for the same field, goal, start and departure, and GPX with each point's time from both."""
+numbers) for the same field, goal, start and departure, and GPX (each point's time) and RTZ equal from both."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.domain.export import GPX_NS
+from app.domain.export import GPX_NS, RTZ_NS
 from tests.integration.real_fields import in_process_server
 from tests.unit.currents_files import write_currents
 
@@ -104,6 +104,14 @@ def test_cli_and_api_give_equal_routes(
         times = gpx_times(by_api.text)
         assert len(times) == len(served["points"]) and times[0].isoformat() == "2024-03-01T10:30:00+00:00"
         assert all(b > a for a, b in itertools.pairwise(times))
+        rtz = client.post(f"/v1/fields/{field_id}/plan?format=rtz", json=body)  # RTZ from both: one document
+        assert rtz.status_code == 200 and rtz.headers["content-type"].startswith("application/vnd.cirm.rtz+xml")
+        assert main([*cli, "--format", "rtz"]) == 0
+        assert capsys.readouterr().out == rtz.text
+        root = ET.fromstring(rtz.text)
+        assert root.tag == f"{{{RTZ_NS}}}route" and root.get("version") == "1.2"
+        two = client.post(f"/v1/fields/{field_id}/plan?format=rtz", json={**body, "starts_lonlat": [START, [-45.2, -27.3]]})
+        assert two.status_code == 422 and two.json()["detail"][0]["loc"] == ["query", "format"] and "one route" in two.text
 
 
 def haversine(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from app.domain.fields.projection import GeoFrame
 from app.domain.geo import xy_to_lonlat
 from app.domain.navigation.paths import PathResult
 from app.domain.navigation.world import World
+from app.domain.routes.thin import Thinned, thin_route
 
 
 def iso_duration(seconds: float) -> str:
@@ -64,6 +65,8 @@ class Route:
     """The planner that made the route (timed, static, replan); None for a policy's route."""
     field_keys: dict[str, Any] = field(default_factory=dict)
     """Answer keys about the field the route ran on (its data span)."""
+    world: World | None = field(default=None, repr=False, compare=False)
+    """The world the route was made in (what thinning its waypoints integrates on); None: no thinning."""
 
     @property
     def points(self) -> FloatArray:
@@ -82,6 +85,14 @@ class Route:
     def times(self) -> FloatArray:
         """Field time (s; UNIX s on geographic fields) at each point."""
         return self.path.departure + self.point_time
+
+    @cached_property
+    def thinned(self) -> Thinned:
+        """Waypoints where the route turns (``routes.thin``), made on first use and kept with the route."""
+        if self.world is None:
+            every = np.arange(len(self.points), dtype=np.int64)
+            return Thinned(every, self.path.effort, self.path.effort, 0.0, 0.0)
+        return thin_route(self.points, self.point_time, self.path.effort, self.path.departure, self.world)
 
     @cached_property
     def public(self) -> dict[str, Any]:
@@ -138,6 +149,7 @@ def build_route(path: PathResult, world: World, planned: bool = False, strategy:
         start_lonlat=start_lonlat,
         strategy=strategy,
         field_keys=data_span_public(world.flow),
+        world=world,
     )
 
 
