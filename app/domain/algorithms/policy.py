@@ -115,6 +115,10 @@ class TabularPolicy:
         bins = self.meta["time_bins"]
         return np.array([0.0, 0.0, float(bins["origin"]), float(bins["width"]), float(self.q.shape[0]), 0.0])
 
+    @property
+    def position_only(self) -> bool:
+        return self.q.ndim == 3
+
     def time_bin(self, times: FloatArray) -> NDArray[np.int64]:
         c = self.clock
         return np.clip(((np.asarray(times) - c[2]) / c[3]).astype(np.int64), 0, int(c[4]) - 1)
@@ -164,6 +168,10 @@ class NetworkPolicy:
         """(origin, span) s of the time input, or None for a position-only network (every static-field one)."""
         time_input = self.meta.get("time_input")
         return None if time_input is None else (float(time_input["origin"]), float(time_input["span"]))
+
+    @property
+    def position_only(self) -> bool:
+        return self.time_input is None
 
     def q_values(self, positions: FloatArray, times: FloatArray | None = None) -> FloatArray:
         """Q-values (n, 16) at ``positions`` (n, 2) m and ``times`` (n,) s (default: the time input's origin)."""

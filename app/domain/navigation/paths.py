@@ -19,10 +19,26 @@ class Policy(Protocol):
     """Maps positions (n, 2) m at times (n,) s to heading indices (n,).
 
     A policy may also offer ``greedy_trace(world, starts, departure) -> Trace``: the same rollout
-    done in compiled code (tabular policies do), which ``rollout`` then uses.
+    done in compiled code (tabular policies do), which ``rollout`` then uses; and ``position_only``
+    (True when its actions depend on the position alone: no time bins, no time input), which lets
+    ``rollout`` end a route that came back to an earlier point (it could only loop from there).
     """
 
     def act(self, positions: FloatArray, times: FloatArray | None = None) -> NDArray[np.int64]: ...
+
+
+CYCLE_TOLERANCE = 1e-9
+"""A route is back at an earlier point when within this many step lengths of it."""
+
+
+def first_return(points: FloatArray, tolerance: float) -> tuple[int, int] | None:
+    """(k, j): the first point k of a polyline (m, 2) that is within ``tolerance`` m of an earlier point j, or None."""
+    for k in range(1, len(points)):
+        gaps = np.hypot(*(points[:k] - points[k]).T)
+        j = int(np.argmin(gaps))
+        if gaps[j] <= tolerance:
+            return k, j
+    return None
 
 
 class Trace(NamedTuple):
@@ -142,8 +158,21 @@ def rollout(world: World, policy: Policy, starts: FloatArray, departure: float |
     points, steps, effort, moved, reached, speeds = trace
     geographic = is_geographic(world)
     chooses = len(world.vessel.speed_set) > 1
+    position_only = bool(getattr(policy, "position_only", False))
+    tolerance = CYCLE_TOLERANCE * world.vessel.step_length
     out = []
     for i in range(starts.shape[0]):
+        reason = None
+        loop = None if reached[i] or not position_only else first_return(points[i, : steps[i] + 1], tolerance)
+        if loop is not None:  # the route can only go round that loop again: end it at the return
+            k, j = loop
+            steps[i] = k
+            effort[i] = world.step_efforts(points[i, : k + 1], t0, speeds[i, :k] if chooses else None).sum()
+            moved[i] = int(np.count_nonzero(np.any(points[i, 1 : k + 1] != points[i, :k], axis=1)))
+            reason = (
+                f"cycle: at step {k} the route is back where it was at step {j}; the policy acts on the position alone, "
+                f"so it would go round this loop until max_steps ({world.max_steps})"
+            )
         legs = speeds[i, : steps[i]] if chooses else None
         # One speed: steps x dt, as before speeds existed; several: each step's own duration.
         duration = float(steps[i] * world.vessel.dt) if legs is None else float((world.vessel.step_length / legs).sum())
@@ -161,6 +190,7 @@ def rollout(world: World, policy: Policy, starts: FloatArray, departure: float |
                 geographic=geographic,
                 leg_speeds=None if legs is None else legs.copy(),
                 max_through_water_speed=world.route_need(points[i, : steps[i] + 1], t0, legs),
+                extra={} if reason is None else {"reason": reason},
             )
         )
     return out
