@@ -2,6 +2,7 @@
 
     python -m bench.bench_timevarying                 # the whole table (about 10 minutes on 2 cores)
     python -m bench.bench_timevarying --episodes 2000 --seeds 1 --skip-region
+    python -m bench.bench_timevarying --seeds 1 --skip-region --glorys-only   # the learners on GLORYS against timed (issue 20)
 
 Scenarios: ``scenarios/drifting-vortices.json`` (closed-form drifting vortices) and
 ``scenarios/glorys-3day.json`` (../shared/data's GLORYS file, all three daily snapshots) at 1
@@ -10,6 +11,9 @@ through time; the effort_ratio against ``timed`` of every ``LEARNERS`` configura
 learners, tabular ones with and without time bins; the best that reaches every start in bold,
 against the issue's 1.25); the planner's time per query; the tabular speed with and without
 time; and ``timed`` on a synthetic 30-day, 1/4-degree, 10 x 10 degree region (4 starts).
+``GLORYS_LEARNERS`` run the same table on glorys-3day at 1 m/s (issue 20: the best DQN-family
+learner <= 1.10 against timed, every start reached, <= 5 min per seed). Learner rows carry wall
+and CPU seconds per seed and the machine's load (``os.getloadavg``) when each seed finished.
 Prints Markdown tables with the issue's targets.
 """
 
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -90,47 +95,62 @@ LEARNERS = [
     Learner(Algorithm.SARSA, {"time_bins": 8}),
     Learner(Algorithm.DQN, {"threads": 1}),
     Learner(Algorithm.DUELING_DQN, {"threads": 1}),
+    Learner(Algorithm.PQN, {"threads": 1}),
+]
+# Issue 20 on the real data: the paper's best DQN beside PQN, and the tabular learner with time bins it measured.
+GLORYS_LEARNERS = [
+    Learner(Algorithm.QLEARNING, {"time_bins": 8}, episodes=20_000),
+    Learner(Algorithm.DUELING_DQN, {"threads": 1}),
+    Learner(Algorithm.PQN, {"threads": 1}),
 ]
 
 
-def learner_run(job: tuple[Learner, int, int, list[float]]) -> tuple[list[float | None], float]:
-    """One seed of one learner on the drifting vortices: effort_ratio against timed per start (None: not reached), training s."""
-    learner, episodes, seed, timed_efforts = job
-    scenario = load_scenario(SCENARIOS / "drifting-vortices.json")
+def learner_run(job: tuple[Learner, int, int, list[float], str]) -> tuple[list[float | None], float, float, float]:
+    """One seed of one learner on a scenario: effort_ratio against timed per start (None: not reached), wall and CPU s, load."""
+    learner, episodes, seed, timed_efforts, name = job
+    scenario = load_scenario(SCENARIOS / f"{name}.json")
+    cpu = time.process_time()
     result = train(scenario.world, learner.algorithm, Reward.ENERGY, episodes, seed, learner.hyper)
+    cpu = time.process_time() - cpu
     paths = rollout(scenario.world, result.policy, scenario.starts, scenario.departure)
-    return [p.effort / ref if p.reached else None for p, ref in zip(paths, timed_efforts, strict=True)], result.wall_seconds
+    ratios = [p.effort / ref if p.reached else None for p, ref in zip(paths, timed_efforts, strict=True)]
+    return ratios, result.wall_seconds, cpu, os.getloadavg()[0]
 
 
-def learner_table(timed_efforts: list[float], base: int, seeds: int, jobs: int) -> None:
-    """Every ``LEARNERS`` row against timed: mean effort_ratio over the reached seed-starts; the best row that reached every start in bold."""
-    runs = [(learner, learner.episodes_for(base), seed, timed_efforts) for learner in LEARNERS for seed in range(seeds)]
+def learner_table(
+    timed_efforts: list[float],
+    base: int,
+    seeds: int,
+    jobs: int,
+    name: str = "drifting-vortices",
+    learners: list[Learner] = LEARNERS,
+    target: float = 1.25,
+) -> None:
+    """Every ``learners`` row against timed on ``name``: mean effort_ratio over the reached seed-starts; the best row that reached every start in bold."""
+    runs = [(learner, learner.episodes_for(base), seed, timed_efforts, name) for learner in learners for seed in range(seeds)]
     with ProcessPoolExecutor(max_workers=jobs) as pool:  # DQNs (the long runs) first
         order = sorted(range(len(runs)), key=lambda i: runs[i][0].algorithm.is_tabular)
         done = dict(zip(order, pool.map(learner_run, [runs[i] for i in order]), strict=True))
     rows = []
-    for n, learner in enumerate(LEARNERS):
+    for n, learner in enumerate(learners):
         results = [done[n * seeds + seed] for seed in range(seeds)]
-        ratios = [r for per_start, _ in results for r in per_start if r is not None]
-        seed_means = [
-            statistics.mean(r for r in per_start if r is not None) for per_start, _ in results if any(r is not None for r in per_start)
-        ]
-        rows.append(
-            (learner, statistics.mean(ratios) if ratios else float("nan"), seed_means, len(ratios), statistics.mean(s for _, s in results))
-        )
+        ratios = [r for res in results for r in res[0] if r is not None]
+        seed_means = [statistics.mean(r for r in res[0] if r is not None) for res in results if any(r is not None for r in res[0])]
+        secs = (statistics.mean(r[1] for r in results), statistics.mean(r[2] for r in results), statistics.mean(r[3] for r in results))
+        rows.append((learner, statistics.mean(ratios) if ratios else float("nan"), seed_means, len(ratios), secs))
     total = len(timed_efforts) * seeds
     best = min(rows, key=lambda r: (r[3] < total, r[1] if r[3] else math.inf))  # every start reached first, then the lowest ratio
-    print(f"## Learner against timed (drifting vortices; target: the best learner <= 1.25 with every start reached; {seeds} seeds)")
+    print(f"## Learner against timed ({name}; target: the best learner <= {target} with every start reached; {seeds} seeds)")
     print()
-    print("| learner | episodes per seed | mean effort_ratio vs timed | seed means | reached | train s per seed |")
-    print("|---|---|---|---|---|---|")
+    print("| learner | episodes per seed | mean effort_ratio vs timed | seed means | reached | train s per seed | CPU s per seed | load |")
+    print("|---|---|---|---|---|---|---|---|")
     for row in rows:
-        learner, mean, seed_means, reached, secs = row
+        learner, mean, seed_means, reached, (wall, cpu, load) = row
         episodes = f"{learner.episodes_for(base):,}" + (" (default)" if learner.episodes is None else "")
         cell = f"**{mean:.3f}** (best)" if row is best else f"{mean:.3f}"
         spread = f"{min(seed_means):.3f}-{max(seed_means):.3f}" if seed_means else "-"
-        print(f"| {learner.name} | {episodes} | {cell} | {spread} | {reached}/{total} | {secs:.1f} |")
-    met = best[1] <= 1.25 and best[3] == total
+        print(f"| {learner.name} | {episodes} | {cell} | {spread} | {reached}/{total} | {wall:.1f} | {cpu:.1f} | {load:.1f} |")
+    met = best[1] <= target and best[3] == total
     print()
     print(f"Best: {best[0].name}, {best[1]:.3f}, {best[3]}/{total} reached: target {'met' if met else 'NOT met'}.")
 
@@ -192,6 +212,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--jobs", type=int, default=2, help="training processes of the learner table (one torch thread each)")
     parser.add_argument("--skip-region", action="store_true", help="skip the 30-day 10 x 10 degree timing")
+    parser.add_argument("--glorys-only", action="store_true", help="only the learners on glorys-3day (1 m/s) against timed")
     args = parser.parse_args()
 
     drifting = load_scenario(SCENARIOS / "drifting-vortices.json")
@@ -201,11 +222,16 @@ def main() -> None:
         ("glorys-3day 1 m/s", glorys, DAY),
         ("glorys-3day 2 m/s", replace(glorys, vessel=replace(glorys.vessel, speed=2.0)), DAY),
     ]
+    if args.glorys_only:
+        efforts, _, _ = strategies(glorys, DAY)
+        learner_table(efforts["timed"], args.episodes, args.seeds, args.jobs, "glorys-3day", GLORYS_LEARNERS, target=1.10)
+        return
     print("## Strategies through time (effort per start; lower is better)")
     print()
     print("| scenario | static | replan | timed | timed <= others | s/query static, replan, timed | timed beyond_data_s |")
     print("|---|---|---|---|---|---|---|")
     timed_drifting: list[float] = []
+    timed_glorys: list[float] = []
     for name, scenario, every in cases:
         efforts, seconds, beyond = strategies(scenario, every)
         ok = all(
@@ -215,6 +241,8 @@ def main() -> None:
         )
         if scenario is drifting:
             timed_drifting = efforts["timed"]
+        if scenario is glorys:
+            timed_glorys = efforts["timed"]
         fmt = lambda xs: ", ".join(f"{x:.4g}" for x in xs)  # noqa: E731
         secs = ", ".join(f"{seconds[s.value]:.2f}" for s in Strategy)
         print(f"| {name} | {fmt(efforts['static'])} | {fmt(efforts['replan'])} | {fmt(efforts['timed'])} | {ok} | {secs} | {fmt(beyond)} |")
@@ -222,6 +250,8 @@ def main() -> None:
     print("(drifting vortices re-plan every 40 s, GLORYS every 24 h)")
     print()
     learner_table(timed_drifting, args.episodes, args.seeds, args.jobs)
+    print()
+    learner_table(timed_glorys, args.episodes, args.seeds, args.jobs, "glorys-3day", GLORYS_LEARNERS, target=1.10)
     print()
     static_world = load_scenario(SCENARIOS / "paper-exp1.json").world
     print("## Tabular speed (Q-learning, env steps/s, one core, median of 3 x 20,000 episodes)")

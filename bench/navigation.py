@@ -2,6 +2,10 @@
 
     python -m bench.navigation                    # the full protocol (10 seeds, 20,000 episodes)
     python -m bench.navigation --seeds 2 --episodes 5000 --algorithms qlearning dqn
+    python -m bench.navigation --speed-only --algorithms pqn dueling_dqn   # the DQN family's time per seed
+
+Every training row carries its wall and CPU seconds and the machine's load (``os.getloadavg``)
+when it finished: on a shared machine the wall time says as much about the neighbours.
 
 Prints Markdown tables (and writes them with the raw numbers as JSON when ``--out`` is given).
 Training runs go to a pool of ``--jobs`` processes, one torch thread each; throughput is timed
@@ -29,10 +33,11 @@ from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.rewards import Reward
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
-TARGETS = {  # scenario -> algorithm group -> max mean effort_ratio (issue "Navigation core")
-    "paper-exp1": {"qlearning": 1.20, "best_dqn": 1.15},
-    "paper-exp2": {"qlearning": 1.30, "best_dqn": 1.30},
+TARGETS = {  # scenario -> algorithm group -> max mean effort_ratio (issue "Navigation core"; pqn: issue 20)
+    "paper-exp1": {"qlearning": 1.20, "best_dqn": 1.15, "pqn": 1.10},
+    "paper-exp2": {"qlearning": 1.30, "best_dqn": 1.30, "pqn": 1.20},
 }
+DQN_FAMILY = ("dqn", "dueling_dqn", "pqn")
 
 
 def touches_island(path: PathResult, polygons: tuple[np.ndarray, ...]) -> bool:
@@ -53,7 +58,9 @@ def run_one(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
     name, algorithm, reward, seed, episodes = job
     scenario = load_scenario(SCENARIOS / f"{name}.json")
     world = scenario.world
+    cpu = time.process_time()
     result = train(world, Algorithm(algorithm), Reward(reward), episodes, seed)
+    cpu = time.process_time() - cpu
     planner = Planner(world).routes(scenario.starts)
     paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts), planner)
     return {
@@ -62,6 +69,8 @@ def run_one(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
         "reward": reward,
         "seed": seed,
         "wall_seconds": result.wall_seconds,
+        "cpu_seconds": cpu,
+        "load": os.getloadavg()[0],
         "env_steps": result.log.env_steps,
         "final_return": result.final_return,
         "effort": [p.effort for p in paths],
@@ -100,18 +109,30 @@ def throughput(episodes: int, repeats: int) -> list[dict[str, Any]]:
     return rows
 
 
-def dqn_wall_time(episodes: int) -> list[dict[str, Any]]:
-    """One seed of each network learner on Exp 1, alone on the machine (2 torch threads)."""
+def dqn_wall_time(episodes: int, algorithms: list[str], seeds: int, threads: int) -> list[dict[str, Any]]:
+    """Seeds of each network learner on Exp 1, one after another in this process (``threads`` torch threads),
+    with the effort_ratio of its routes: the issue-20 target is pqn <= 30 s and <= 1.10."""
     import torch
 
-    torch.set_num_threads(2)
-    world = load_scenario(SCENARIOS / "paper-exp1.json").world
+    torch.set_num_threads(threads)
+    scenario = load_scenario(SCENARIOS / "paper-exp1.json")
+    world = scenario.world
+    planner = Planner(world).routes(scenario.starts)
     rows = []
-    for algorithm in (Algorithm.DQN, Algorithm.DUELING_DQN):
-        result = train(world, algorithm, Reward.ENERGY, episodes, 0)
-        rows.append(
-            {"algorithm": algorithm.value, "episodes": episodes, "wall_seconds": result.wall_seconds, "env_steps": result.log.env_steps}
-        )
+    for algorithm in [Algorithm(a) for a in algorithms if a in DQN_FAMILY]:
+        for seed in range(seeds):
+            cpu = time.process_time()
+            result = train(world, algorithm, Reward.ENERGY, episodes, seed)
+            cpu = time.process_time() - cpu
+            paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts), planner)
+            ratios = [p.effort_ratio if p.effort_ratio is not None else float("nan") for p in paths]
+            rows.append(
+                {
+                    "algorithm": algorithm.value, "seed": seed, "episodes": episodes, "wall_seconds": result.wall_seconds,
+                    "cpu_seconds": cpu, "load": os.getloadavg()[0], "env_steps": result.log.env_steps,
+                    "mean_ratio": float(np.mean(ratios)), "reached": sum(p.reached for p in paths),
+                }
+            )  # fmt: skip
     return rows
 
 
@@ -139,8 +160,8 @@ def quality_tables(runs: list[dict[str, Any]]) -> tuple[list[str], list[dict[str
         lines += [
             f"### {name}, reward energy: mean effort_ratio over the four starts",
             "",
-            "| algorithm | seeds | mean | std | min | max | all starts reached | island touched | train s (median) |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| algorithm | seeds | mean | std | min | max | all starts reached | island touched | train s (median) | CPU s (median) | load (median) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         means: dict[str, float] = {}
         for algorithm in dict.fromkeys(r["algorithm"] for r in runs):
@@ -152,12 +173,14 @@ def quality_tables(runs: list[dict[str, Any]]) -> tuple[list[str], list[dict[str
             reached = sum(all(r["reached"]) for r in rows)
             touched = sum(any(r["touches"]) for r in rows)
             wall = statistics.median(r["wall_seconds"] for r in rows)
+            cpu = statistics.median(r.get("cpu_seconds", float("nan")) for r in rows)  # runs stored before issue 20 have none
+            load = statistics.median(r.get("load", float("nan")) for r in rows)
             lines.append(
-                f"| {algorithm} | {len(rows)} | {np.mean(per_seed):.3f} | {np.std(per_seed):.3f} | {min(per_seed):.3f} | {max(per_seed):.3f} | {reached}/{len(rows)} | {touched}/{len(rows)} | {wall:.1f} |"
+                f"| {algorithm} | {len(rows)} | {np.mean(per_seed):.3f} | {np.std(per_seed):.3f} | {min(per_seed):.3f} | {max(per_seed):.3f} | {reached}/{len(rows)} | {touched}/{len(rows)} | {wall:.1f} | {cpu:.1f} | {load:.1f} |"
             )
         lines.append("")
         for group, limit in TARGETS.get(name, {}).items():
-            keys = ["dqn", "dueling_dqn"] if group == "best_dqn" else [group]
+            keys = list(DQN_FAMILY) if group == "best_dqn" else [group]
             present = [means[k] for k in keys if k in means]
             if present:
                 value = min(present)
@@ -233,7 +256,9 @@ def main() -> None:
     parser.add_argument("--scenarios", nargs="+", default=["paper-exp1", "paper-exp2"])
     parser.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 1)))
     parser.add_argument("--out", type=Path, help="write the tables and raw numbers as JSON")
-    parser.add_argument("--speed-only", action="store_true", help="only throughput, planner latency and DQN time per seed")
+    parser.add_argument("--speed-only", action="store_true", help="only throughput, planner latency and the DQN family's time per seed")
+    parser.add_argument("--speed-seeds", type=int, default=1, help="--speed-only: seeds per DQN-family learner")
+    parser.add_argument("--threads", type=int, default=2, help="--speed-only: torch threads (the issue's protocol: 2 cores)")
     parser.add_argument("--rescore", type=Path, help="re-score the runs of an earlier --out file against the current planner")
     args = parser.parse_args()
     if args.rescore:
@@ -254,11 +279,15 @@ def main() -> None:
     for r in pl:
         print(f"| {r['scenario']} | {r['starts']} | {r['seconds_median']:.2f} | {r['seconds_max']:.2f} |")
     if args.speed_only:
-        print("\n## DQN / Dueling DQN: one 20,000-episode seed on Exp 1, alone, CPU (2 torch threads)\n")
-        dq = dqn_wall_time(args.episodes)
-        print("| algorithm | seconds | env steps | env steps/s |\n|---|---|---|---|")
+        print(f"\n## DQN family on Exp 1: {args.episodes:,} episodes per seed, one after another, CPU ({args.threads} torch threads)\n")
+        dq = dqn_wall_time(args.episodes, args.algorithms, args.speed_seeds, args.threads)
+        print("| algorithm | seed | wall s | CPU s | load | env steps | env steps/s | mean effort_ratio | starts reached |")
+        print("|---|---|---|---|---|---|---|---|---|")
         for r in dq:
-            print(f"| {r['algorithm']} | {r['wall_seconds']:.1f} | {r['env_steps']:,} | {r['env_steps'] / r['wall_seconds']:,.0f} |")
+            print(
+                f"| {r['algorithm']} | {r['seed']} | {r['wall_seconds']:.1f} | {r['cpu_seconds']:.1f} | {r['load']:.1f} | {r['env_steps']:,} "
+                f"| {r['env_steps'] / r['wall_seconds']:,.0f} | {r['mean_ratio']:.3f} | {r['reached']}/4 |"
+            )
         if args.out:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             args.out.write_text(json.dumps({"throughput": tp, "planner": pl, "dqn": dq}, indent=1))
@@ -266,7 +295,7 @@ def main() -> None:
 
     jobs = [(s, a, "energy", seed, args.episodes) for s in args.scenarios for a in args.algorithms for seed in range(args.seeds)]
     jobs += [(s, a, "lan", seed, args.episodes) for s in args.scenarios for a in args.algorithms for seed in range(args.lan_seeds)]
-    jobs.sort(key=lambda j: j[1] in ("sarsa", "qlearning"))  # long DQN runs first
+    jobs.sort(key=lambda j: j[1] in ("sarsa", "qlearning"))  # long DQN-family runs first
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         runs = list(pool.map(run_one, jobs))
