@@ -175,13 +175,13 @@ def _check_policy(policy: AnyPolicy, scenario: Scenario) -> None:
         raise InvalidInput("policy", f"trained on bounds {trained}, but the scenario's are {given}")
 
 
-def _time_arg(scenario: Scenario, text: str, field: str) -> float:
-    """A time argument: ISO on geographic fields, seconds on metric ones."""
+def _time_arg(scenario: Scenario, text: str, field: str, in_data: bool = True) -> float:
+    """A time argument: ISO on geographic fields, seconds on metric ones (``in_data``: within the data's span)."""
     from app.domain.experiments import parse_departure
 
     is_geo = getattr(scenario.flow, "geo", None) is not None
     try:
-        return parse_departure(text if is_geo else float(text), scenario.flow, field)
+        return parse_departure(text if is_geo else float(text), scenario.flow, field, in_data)
     except ValueError:
         raise InvalidInput(field, f"must be a number of seconds on a metric field, got {text!r}") from None
 
@@ -303,7 +303,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from app.domain.algorithms.strategies import Strategy, plan_routes
 
     strategy = Strategy.parse(args.strategy)
-    paths = plan_routes(scenario.world, _starts(scenario, args), strategy, _departure(scenario, args.departure))
+    arrive_by = None if args.arrive_by is None else _time_arg(scenario, args.arrive_by, "arrive_by", in_data=False)
+    paths = plan_routes(scenario.world, _starts(scenario, args), strategy, _departure(scenario, args.departure), arrive_by=arrive_by)
     _emit(paths, args.format, scenario, "planner", strategy.value)
     return 0
 
@@ -433,6 +434,10 @@ def register(sub: Any) -> None:
         "--strategy",
         default="timed",
         help="timed (time-dependent planner, default), static (plan on the departure snapshot) or replan (daily)",
+    )
+    p.add_argument(
+        "--arrive-by",
+        help="arrive no later than this (ISO time or seconds, like --departure): the least-effort route that meets it (strategy timed)",
     )
     _add_format(p)
     p.set_defaults(handler=cmd_plan)

@@ -121,3 +121,8 @@ class PlanRequest(Strict):
     strategy: Literal["static", "replan", "timed"] = Field(
         default="timed", description="timed: the time-dependent planner; static: plan on the departure's snapshot; replan: daily"
     )
+    arrive_by: str | FiniteFloat | None = Field(
+        default=None,
+        description="Arrive no later than this (ISO-8601 on geographic fields, s on metric ones): the least-effort route that meets it "
+        "(strategy timed); one that cannot be met answers reached false with the earliest feasible arrival.",
+    )

@@ -24,6 +24,9 @@ UNITS: dict[str, str] = {
     "departure": "ISO-8601 (geographic fields) or s (metric fields)",
     "arrival": "ISO-8601 (geographic fields) or s (metric fields)",
     "beyond_data_s": "s",
+    "max_through_water_speed": "m/s",
+    "leg_speed": "m/s",
+    "arrive_by": "ISO-8601 (geographic fields) or s (metric fields)",
     "data_start": "ISO-8601 (geographic fields) or s (metric fields)",
     "data_end": "ISO-8601 (geographic fields) or s (metric fields)",
     "duration": "ISO-8601 duration",
@@ -42,11 +45,18 @@ STRATEGY_DOC = (
 )
 
 
+ARRIVE_BY_DOC = (
+    "The reference route arrives no later than this (ISO-8601 on geographic fields, s on metric ones): the least-effort "
+    "route that meets it (strategy timed); a deadline that cannot be met answers reached false with the earliest feasible arrival."
+)
+
+
 class PathsRequest(Strict):
     starts: list[Point] | None = Field(default=None, min_length=1, description="[[x, y], ...] m; or starts_lonlat.")
     starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
     departure: str | FiniteFloat | None = Field(default=None, description=DEPARTURE_DOC)
     strategy: Literal["static", "replan", "timed"] = Field(default="timed", description=STRATEGY_DOC)
+    arrive_by: str | FiniteFloat | None = Field(default=None, description=ARRIVE_BY_DOC)
 
 
 class EvaluationRequest(Strict):
@@ -94,6 +104,11 @@ class PathPublic(BaseModel):
         description="s after departure at each point, on the clock the effort integral runs on: a leg takes its ground length over the speed, a blocked step dt."
     )
     lonlat: list[LonLat] | None = Field(default=None, description="Geographic fields: points in [lon, lat] degrees.")
+    max_through_water_speed: float | None = Field(
+        default=None, description="m/s: the largest ||v_ground - v_flow|| any step of the route needs (a vessel's max_through_water bounds it)."
+    )
+    leg_speed: list[float] | None = Field(default=None, description="m/s ground speed of each leg, for a vessel that chooses among speeds.")
+    arrive_by: str | float | None = Field(default=None, description="The deadline the route was planned for, as asked.")
     lattice: LatticeOut | None = Field(
         default=None, description="The static planner's routes (static fields): the lattice it searched. Absent from the time-dependent planner's."
     )

@@ -89,7 +89,18 @@ def world_spec_of(job: JobRecord) -> WorldSpec:
         step_length=float(job.vessel["step_length"]),
         goal_radius=job.goal_radius,
         max_steps=job.max_steps,
+        speeds=tuple(float(v) for v in job.vessel.get("speeds") or ()),
+        max_through_water=None if job.vessel.get("max_through_water") is None else float(job.vessel["max_through_water"]),
     )
+
+
+def parse_arrive_by(value: Any, flow: Any, strategy: Strategy) -> float | None:
+    """``arrive_by`` as field seconds (ISO on geographic fields, s on metric ones; it may lie past the data); it needs ``timed``."""
+    if value is None:
+        return None
+    if strategy is not Strategy.TIMED:
+        raise InvalidInput("arrive_by", "needs strategy timed (the time-dependent search meets the deadline)")
+    return parse_departure(value, flow, "arrive_by", in_data=False)
 
 
 def route_public(path: PathResult, world: World, planned: bool = False, strategy: str | None = None) -> Route:
@@ -168,25 +179,28 @@ class RouteService:
         strategy: Strategy = Strategy.TIMED,
         cancel: CancelFlag | None = None,
         knobs: tuple[str, str] = ("starts", "vessel.speed"),
+        arrive_by: float | None = None,
     ) -> list[PathResult]:
         """The reference routes (``timed``, or another strategy) for a departure; a static field's come from one cached search.
         On a time-varying field the missing routes' work is estimated first (``knobs``: the starts' key and what
-        a ``replan``'s re-plan count is refused naming), and ``cancel`` stops it."""
-        if not world.flow.is_static:
-            key = (key, strategy.value, departure)
+        a ``replan``'s re-plan count is refused naming), and ``cancel`` stops it. With ``arrive_by`` (s) the
+        time-dependent search meets that deadline, on a static field too (time matters to a deadline)."""
+        one_search = world.flow.is_static and arrive_by is None
+        if not one_search:
+            key = (key, strategy.value, departure, arrive_by)
         check_route_points(self.max_route_points, len(starts), world.max_steps)
         missing = [s for s in dict.fromkeys(starts) if self._planned.peek((key, s)) is None]
         if missing:
-            if world.flow.is_static:
+            if one_search:
                 routes = self._planner(key, world).routes(np.array(missing))
             else:
                 check_strategy_work(self.max_plan_work, strategy_work(world, len(missing), strategy), *knobs)
-                routes = plan_routes(world, np.array(missing), strategy, departure, cancel)
+                routes = plan_routes(world, np.array(missing), strategy, departure, cancel, arrive_by)
             for start, path in zip(missing, routes, strict=True):
                 self._planned.put((key, start), path)
         t0 = world.departure_or_default(departure)
         paths = [self._lookup(self._planned, (key, s)) for s in starts]
-        return [scored_plan(world, replace(p), t0) if world.flow.is_static else p for p in paths]
+        return [scored_plan(world, replace(p), t0) if one_search else p for p in paths]
 
     @staticmethod
     def _lookup(cache: BuildOnceLRU[Any], key: Any) -> Any:
@@ -205,15 +219,17 @@ class RouteService:
         strategy: Strategy = Strategy.TIMED,
         cancel: CancelFlag | None = None,
         starts_key: str = "starts",
+        arrive_by: float | None = None,
     ) -> list[Route]:
         check_route_points(self.max_route_points, len(starts), world.max_steps)
-        key = (key, departure, strategy.value)
+        key = (key, departure, strategy.value, arrive_by)
         missing = [s for s in dict.fromkeys(starts) if self._rolled.peek((key, s)) is None]
         if missing:
             rolled = rollout(world, policy, np.array(missing), departure)
-            reference = self._planned_routes(planner_key, world, missing, departure, strategy, cancel, (starts_key, "strategy"))
+            reference = self._planned_routes(planner_key, world, missing, departure, strategy, cancel, (starts_key, "strategy"), arrive_by)
             paths = attach_effort_ratios(rolled, reference)
             for start, path in zip(missing, paths, strict=True):
+                path.arrive_by = arrive_by
                 self._rolled.put((key, start), route_public(path, world))
         return [self._lookup(self._rolled, (key, s)) for s in starts]
 
@@ -225,6 +241,7 @@ class RouteService:
         departure: Any = None,
         strategy: str = Strategy.TIMED.value,
         cancel: CancelFlag | None = None,
+        arrive_by: Any = None,
     ) -> tuple[list[Route], str]:
         """Greedy routes of the job's policy from each start (m, or lon/lat) leaving at ``departure``, with
         effort_ratio vs the ``strategy`` planner's route (the time-dependent one by default), and the job's algorithm."""
@@ -234,8 +251,10 @@ class RouteService:
         check_starts(ctx.world, starts, self.max_starts, where, ctx.geo)
         points = [(float(x), float(y)) for x, y in starts]
         t0 = None if departure is None else parse_departure(departure, ctx.world.flow)
+        deadline = parse_arrive_by(arrive_by, ctx.world.flow, reference)
         pkey = planner_key(ctx.field_id, ctx.spec)
-        return self._policy_routes(("job", ctx.job_id), pkey, ctx.world, ctx.policy, points, t0, reference, cancel, where), ctx.algorithm
+        routes = self._policy_routes(("job", ctx.job_id), pkey, ctx.world, ctx.policy, points, t0, reference, cancel, where, deadline)
+        return routes, ctx.algorithm
 
     def field_plan(self, session: Session, field_id: str, body: PlanRequest, cancel: CancelFlag | None = None) -> list[Route]:
         """The planner's minimum-effort routes (effort_ratio 1) on a stored field."""
@@ -245,8 +264,10 @@ class RouteService:
         check_starts(problem.world, starts, self.max_starts, where, geo)
         points = [(float(x), float(y)) for x, y in starts]
         t0 = None if body.departure is None else parse_departure(body.departure, problem.flow)
+        strategy = Strategy.parse(body.strategy)
+        deadline = parse_arrive_by(body.arrive_by, problem.flow, strategy)
         pkey = planner_key(field_id, problem.spec)
-        routes = self._planned_routes(pkey, problem.world, points, t0, Strategy.parse(body.strategy), cancel, (where, "vessel.speed"))
+        routes = self._planned_routes(pkey, problem.world, points, t0, strategy, cancel, (where, "vessel.speed"), deadline)
         return [route_public(p, problem.world, planned=True, strategy=body.strategy) for p in routes]
 
     def evaluate(

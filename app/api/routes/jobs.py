@@ -87,7 +87,7 @@ async def job_paths(job_id: str, body: PathsRequest, routes: RoutesDep, request:
     fmt = negotiate(request, format_)
 
     def answer(cancel: CancelFlag | None = None) -> Response:
-        paths, algorithm = routes.job_paths(job_id, body.starts, body.starts_lonlat, body.departure, body.strategy, cancel)
+        paths, algorithm = routes.job_paths(job_id, body.starts, body.starts_lonlat, body.departure, body.strategy, cancel, body.arrive_by)
         return route_document(paths, fmt, algorithm, {"strategy": body.strategy})
 
     if routes.is_warm(job_id, len(body.starts or body.starts_lonlat or ()), INLINE_POINTS):
