@@ -217,10 +217,12 @@ def _routes(
 def _emit(paths: list[PathResult], fmt: str | None, scenario: Scenario, algorithm: str | None, strategy: str | None = None) -> None:
     """A table for people, or a ``--format`` document of the route values (the API's route objects)."""
     from app.domain.export import render_routes
-    from app.domain.routes import build_routes
+    from app.domain.routes import build_route
 
     if fmt is not None:
-        content = render_routes(build_routes(paths, scenario.world, planned=strategy is not None, strategy=strategy), fmt, algorithm)[0]
+        planned = strategy is not None
+        routes = [build_route(p, scenario.world, planned, p.extra.pop("strategy", strategy)) for p in paths]  # plan_all's: each its own
+        content = render_routes(routes, fmt, algorithm)[0]
         sys.stdout.write(content if content.endswith("\n") else content + "\n")  # the API's document, byte for byte
         return
     print(f"{'start':>16} {'reached':>7} {'steps':>5} {'effort':>9} {'time s':>8} {'dist m':>8} {'ratio':>6}")
@@ -300,10 +302,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from app.domain.experiments import load_scenario
 
     scenario = _with_goal(load_scenario(args.scenario), args)
-    from app.domain.algorithms.strategies import Strategy, plan_routes
+    from app.domain.algorithms.strategies import ALL, Strategy, plan_all, plan_routes
 
-    strategy = Strategy.parse(args.strategy)
     arrive_by = None if args.arrive_by is None else _time_arg(scenario, args.arrive_by, "arrive_by", in_data=False)
+    if args.strategy == ALL:  # one timed search for the three
+        if arrive_by is not None:
+            raise InvalidInput("arrive_by", "needs strategy timed (the time-dependent search meets the deadline)")
+        every = plan_all(scenario.world, _starts(scenario, args), _departure(scenario, args.departure))
+        _emit([p for paths in every.values() for p in paths], args.format, scenario, "planner", ALL)
+        return 0
+    strategy = Strategy.parse(args.strategy)
     paths = plan_routes(scenario.world, _starts(scenario, args), strategy, _departure(scenario, args.departure), arrive_by=arrive_by)
     _emit(paths, args.format, scenario, "planner", strategy.value)
     return 0
@@ -433,7 +441,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--strategy",
         default="timed",
-        help="timed (time-dependent planner, default), static (plan on the departure snapshot) or replan (daily)",
+        help="timed (time-dependent planner, default), static (plan on the departure snapshot), replan (daily), or all (the three, one timed search)",
     )
     p.add_argument(
         "--arrive-by",

@@ -118,8 +118,10 @@ class PlanRequest(Strict):
     departure: str | FiniteFloat | None = Field(
         default=None, description="ISO-8601 time on a geographic field, seconds on a metric one; default: the field's first time."
     )
-    strategy: Literal["static", "replan", "timed"] = Field(
-        default="timed", description="timed: the time-dependent planner; static: plan on the departure's snapshot; replan: daily"
+    strategy: Literal["static", "replan", "timed", "all"] = Field(
+        default="timed",
+        description="timed: the time-dependent planner; static: plan on the departure's snapshot; replan: daily; "
+        "all: the routes of all three (static, replan, timed per start, each with its strategy) on one timed search",
     )
     arrive_by: str | FiniteFloat | None = Field(
         default=None,

@@ -109,6 +109,9 @@ class PathPublic(BaseModel):
     )
     leg_speed: list[float] | None = Field(default=None, description="m/s ground speed of each leg, for a vessel that chooses among speeds.")
     arrive_by: str | float | None = Field(default=None, description="The deadline the route was planned for, as asked.")
+    strategy: Literal["static", "replan", "timed"] | None = Field(
+        default=None, description="/plan: the planner that made this route (with strategy all, the answer holds each one's)."
+    )
     lattice: LatticeOut | None = Field(
         default=None, description="The static planner's routes (static fields): the lattice it searched. Absent from the time-dependent planner's."
     )
@@ -116,7 +119,9 @@ class PathPublic(BaseModel):
 
 class PathsOut(BaseModel):
     units: dict[str, str] = Field(default_factory=lambda: dict(UNITS), description="The unit of each number in a route.")
-    strategy: Literal["static", "replan", "timed"] | None = Field(default=None, description="Job paths: the reference of effort_ratio; /plan: the planner that made the routes (see the request).")
+    strategy: Literal["static", "replan", "timed", "all"] | None = Field(
+        default=None, description="Job paths: the reference of effort_ratio; /plan: the planner that made the routes (see the request; all: each route's own)."
+    )
     paths: list[PathPublic]
 
 

@@ -18,7 +18,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.domain.algorithms.cancel import CancelFlag
 from app.domain.algorithms.planner import Planner
 from app.domain.algorithms.policy import AnyPolicy, policy_from_bytes
-from app.domain.algorithms.strategies import Strategy, plan_routes, scored_plan
+from app.domain.algorithms.strategies import ALL, ALL_ORDER, Strategy, plan_routes, scored_plan
 from app.domain.algorithms.work import strategy_work
 from app.domain.errors import InvalidInput
 from app.domain.experiments import Scenario, attach_effort_ratios, parse_departure, perturb_vortex
@@ -180,6 +180,7 @@ class RouteService:
         cancel: CancelFlag | None = None,
         knobs: tuple[str, str] = ("starts", "vessel.speed"),
         arrive_by: float | None = None,
+        reference: list[PathResult] | None = None,
     ) -> list[PathResult]:
         """The reference routes (``timed``, or another strategy) for a departure; a static field's come from one cached search.
         On a time-varying field the missing routes' work is estimated first (``knobs``: the starts' key and what
@@ -195,7 +196,8 @@ class RouteService:
                 routes = self._planner(key, world).routes(np.array(missing))
             else:
                 check_strategy_work(self.max_plan_work, strategy_work(world, len(missing), strategy), *knobs)
-                routes = plan_routes(world, np.array(missing), strategy, departure, cancel, arrive_by)
+                refs = None if reference is None else [reference[starts.index(m)] for m in missing]
+                routes = plan_routes(world, np.array(missing), strategy, departure, cancel, arrive_by, refs)
             for start, path in zip(missing, routes, strict=True):
                 self._planned.put((key, start), path)
         t0 = world.departure_or_default(departure)
@@ -264,9 +266,18 @@ class RouteService:
         check_starts(problem.world, starts, self.max_starts, where, geo)
         points = [(float(x), float(y)) for x, y in starts]
         t0 = None if body.departure is None else parse_departure(body.departure, problem.flow)
+        pkey = planner_key(field_id, problem.spec)
+        if body.strategy == ALL:  # one timed search: static's and replan's effort_ratio yardstick, and timed's answer
+            if body.arrive_by is not None:
+                raise InvalidInput("arrive_by", "needs strategy timed (the time-dependent search meets the deadline)")
+            timed = self._planned_routes(pkey, problem.world, points, t0, Strategy.TIMED, cancel, (where, "vessel.speed"))
+            return [
+                route_public(p, problem.world, planned=True, strategy=s.value)
+                for s in ALL_ORDER
+                for p in (timed if s is Strategy.TIMED else self._planned_routes(pkey, problem.world, points, t0, s, cancel, (where, "vessel.speed"), None, timed))
+            ]
         strategy = Strategy.parse(body.strategy)
         deadline = parse_arrive_by(body.arrive_by, problem.flow, strategy)
-        pkey = planner_key(field_id, problem.spec)
         routes = self._planned_routes(pkey, problem.world, points, t0, strategy, cancel, (where, "vessel.speed"), deadline)
         return [route_public(p, problem.world, planned=True, strategy=body.strategy) for p in routes]
 
