@@ -94,7 +94,7 @@ class FieldMetadata:
     shape: tuple[int, int]
     """(ny, nx) nodes of the metric grid."""
     spacing_m: tuple[float, float]
-    """(dx, dy) m between metric grid nodes."""
+    """(dx, dy) m between metric grid nodes: dy is the closest two rows' gap (the native latitude rows, uneven in the frame)."""
     land_fraction: float
     """Share of metric grid nodes that are land."""
     max_speed: float
