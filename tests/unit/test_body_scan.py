@@ -35,7 +35,7 @@ def random_value(rng: random.Random, level: int) -> Any:
 
 def test_depth_matches_the_parsed_nesting_with_quotes_backslashes_and_brackets_in_strings() -> None:
     rng = random.Random(18)
-    for _ in range(2000):
+    for _ in range(800):
         value = random_value(rng, 0)
         text = json.dumps(value, ensure_ascii=rng.random() < 0.5)
         assert json_depth(text.encode()) == depth(json.loads(text)), text

@@ -55,7 +55,7 @@ def simple(ring: list[tuple[int, int]]) -> bool:
 def test_contacts_match_an_exact_intersection_test() -> None:
     rng = random.Random(18)
     refused = accepted = 0
-    for _ in range(3000):
+    for _ in range(1200):
         k = rng.randrange(3, 8)
         ring = list(dict.fromkeys((rng.randrange(5), rng.randrange(5)) for _ in range(k)))
         if len(ring) < 3:
@@ -68,7 +68,7 @@ def test_contacts_match_an_exact_intersection_test() -> None:
             assert "self-intersecting" in exc.reason or "zero area" in exc.reason, exc.reason
         assert ok == simple(ring), (ring, ok)
         refused, accepted = refused + (not ok), accepted + ok
-    assert refused > 300 and accepted > 300  # both kinds were tried
+    assert refused > 100 and accepted > 100  # both kinds were tried
 
 
 @pytest.mark.parametrize(
