@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from app.schemas.common import FiniteFloat, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
+from app.schemas.common import FiniteFloat, Integer, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
 from app.schemas.paths import UNITS
 
 TIME_DOC = "ISO-8601 on a geographic field, seconds on a metric one"
@@ -22,7 +22,7 @@ class DeparturesRequest(Strict):
     starts: list[Point] | None = Field(default=None, min_length=1, description="[[x, y], ...] m; or starts_lonlat.")
     starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
     goal_radius: PositiveFloat | None = None
-    max_steps: int | None = Field(
+    max_steps: Integer | None = Field(
         default=None, ge=1, le=100_000, description="Default: 200, or from the data's resolution on gridded fields."
     )
     window: tuple[str | FiniteFloat, str | FiniteFloat] = Field(
