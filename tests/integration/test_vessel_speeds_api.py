@@ -85,3 +85,39 @@ def test_cli_plan_arrive_by_and_the_limit(tmp_path: Path) -> None:
     assert route["reached"] and route["arrival"] <= 0.9 * free["time"] + 1e-6 and route["arrive_by"] == pytest.approx(0.9 * free["time"])
     bad = plan("--arrive-by", "soon")
     assert bad.returncode == 2 and "arrive_by" in bad.stderr
+
+
+@pytest.mark.parametrize("service", ["sqlite"], indirect=True)
+def test_a_job_trains_over_headings_and_speeds_and_its_paths_take_arrive_by(client: httpx.Client) -> None:
+    from app.domain.algorithms.policy import TabularPolicy, policy_from_bytes
+    from tests.integration.conftest import wait_for_job
+
+    field = client.post("/v1/fields", json=FIELD).json()
+    problem = {"goal": [55, 50], "vessel": {"speeds": [0.25, 0.5], "step_length": 4, "max_through_water": 0.5}}
+    body = {
+        **problem,
+        "field_id": field["id"],
+        "algorithm": "qlearning",
+        "episodes": 400,
+        "seed": 0,
+        "hyperparameters": {"grid_x": 8, "grid_y": 8},
+    }
+    submitted = client.post("/v1/jobs", json=body)
+    assert submitted.status_code == 202, submitted.text
+    job = wait_for_job(client, submitted.json()["id"], {"succeeded"}, timeout=300)
+    assert job["vessel"]["speeds"] == [0.25, 0.5] and job["vessel"]["max_through_water"] == 0.5 and job["vessel"]["speed"] == 0.5
+    policy = policy_from_bytes(client.get(f"/v1/jobs/{job['id']}/policy").content)
+    assert isinstance(policy, TabularPolicy) and policy.q.shape == (8, 8, 32)
+    start = [[5, 8]]
+    plan = client.post(f"/v1/fields/{field['id']}/plan", json={**problem, "starts": start}).json()["paths"][0]
+    deadline = 0.9 * plan["time"]
+    bound = client.post(f"/v1/fields/{field['id']}/plan", json={**problem, "starts": start, "arrive_by": deadline}).json()["paths"][0]
+    assert bound["reached"] and bound["effort"] > plan["effort"]
+    for arrive_by, reference in ((None, plan), (deadline, bound)):
+        r = client.post(f"/v1/jobs/{job['id']}/paths", json={"starts": start, **({} if arrive_by is None else {"arrive_by": arrive_by})})
+        assert r.status_code == 200, r.text
+        (route,) = r.json()["paths"]
+        assert route.get("arrive_by") == (None if arrive_by is None else pytest.approx(arrive_by))
+        assert len(route["leg_speed"]) == route["steps"] and set(route["leg_speed"]) <= {0.25, 0.5}
+        if route["reached"]:
+            assert route["effort_ratio"] == pytest.approx(route["effort"] / reference["effort"], rel=1e-6)
