@@ -42,6 +42,8 @@ def test_a_dqn_estimate_holds_its_network_optimiser_and_buffer() -> None:
         (Algorithm.DQN, {"batch_size": 10**9, "hidden": 64}, "batch_size"),
         (Algorithm.DQN, {"num_envs": 10**9}, "num_envs"),
         (Algorithm.DQN, {"threads": 10**6}, "threads"),
+        (Algorithm.PQN, {"num_envs": 10**8}, "num_envs"),
+        (Algorithm.PQN, {"rollout_steps": 10**8, "hidden": 128}, "rollout_steps"),
     ],
 )
 def test_sizes_past_the_limits_are_refused_naming_the_key(algorithm: Algorithm, hyperparameters: dict[str, float], key: str) -> None:
