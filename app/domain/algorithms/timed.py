@@ -14,6 +14,10 @@ field this is exact (a later arrival cannot lower a continuation's cost), so the
 static planner's; on a time-varying field it keeps, per node, the Pareto front of (effort,
 arrival time). On small drifting-vortex cases that front gives the exact optimum of a brute-force
 search over (x, y, t) states (tests); a tolerance of one cell's crossing time already lost 11 %.
+
+A vessel that chooses its speed tries every edge at every speed whose through-water need stays within
+its limit (labels differ in time, the front keeps them); ``arrive_by`` bounds the search itself, and
+a deadline that cannot be met is answered with the earliest arrival (the same search ordered by time).
 """
 
 from __future__ import annotations
@@ -93,7 +97,8 @@ def _grow(a, n):  # type: ignore[no-untyped-def]
 def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels, cancel, deadline, by_time):  # type: ignore[no-untyped-def]
     """Forward search from (sx, sy) leaving at ``t_dep``, each edge at each of the vessel's speeds whose
     through-water need stays within its limit (``k.feasible_effort``); no label arrives after ``deadline``
-    (a label is dropped when its time plus the straight ground distance left at the top speed passes it).
+    (a label is dropped when its time plus a lower bound on the time left, the straight distance to the goal at the
+    top speed, passes it).
     ``by_time``: labels are ordered by arrival time instead of effort (the earliest arrival; its "effort" is that time).
 
     Returns (chain of lattice nodes from the entry to the last node before the goal, effort,
@@ -107,6 +112,12 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
     top = 0.0
     for si in range(n_speeds):
         top = max(top, w.dirs[si * k.N_DIRS, 2])
+    # A lower bound on the seconds left from a node: its straight frame distance to the goal, over the largest
+    # scale factor (no route has fewer ground metres than frame metres / k_max), at the top speed.
+    k_max = 0.0
+    for i in range(k.P_KTABLE, w.params.shape[0]):
+        k_max = max(k_max, w.params[i])
+    per_frame_metre = 1.0 / (k_max * top)
     bounded = deadline < np.inf
     n_nodes = nx * ny
     n_off = offsets.shape[0]
@@ -141,7 +152,7 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             for si in range(n_speeds):
                 sp = w.dirs[si * k.N_DIRS, 2]
                 tx = t_dep + glen / sp
-                if bounded and tx + k.ground_length(w, y, goal_y, math.hypot(goal_x - x, goal_y - y)) / top > deadline:
+                if bounded and tx + math.hypot(goal_x - x, goal_y - y) * per_frame_metre > deadline:
                     continue
                 ex = k.feasible_effort(w, sx, sy, x, y, t_dep, sp)
                 if ex < 0.0:
@@ -230,7 +241,7 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
             vy = y0 + vj * h
             glen = k.ground_length(w, uy, vy, length)
-            left = k.ground_length(w, vy, goal_y, math.hypot(goal_x - (x0 + vi * h), goal_y - vy)) / top if bounded else 0.0
+            left = math.hypot(goal_x - (x0 + vi * h), goal_y - vy) * per_frame_metre if bounded else 0.0
             for si in range(n_speeds):
                 sp = w.dirs[si * k.N_DIRS, 2]
                 tv = tu + glen / sp
