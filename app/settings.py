@@ -29,6 +29,9 @@ class Settings(BaseSettings):
         description="Ray cluster to run training on; unset = a local Ray started on demand.",
     )
     ray_num_cpus: int = Field(default=2, ge=1, description="CPUs of the local Ray (ignored with RAY_ADDRESS).")
+    ray_start_seconds: float = Field(
+        default=60.0, gt=0, description="A worker whose Ray has not started (or been reached) after this long is not ready: /readyz and its queued jobs say why."
+    )
     worker_slots: int = Field(default=2, ge=1, description="Training jobs one worker runs at once.")
     embedded_worker: bool = Field(default=True, description="`flowroute serve` runs a worker inside the API process.")
     poll_seconds: float = Field(default=0.2, gt=0, description="How often a worker looks for work and finished tasks.")

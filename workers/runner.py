@@ -39,6 +39,11 @@ LOCAL_RAY_OBJECT_STORE = 200 * 1024 * 1024
 MAX_ERROR_CHARS = 300
 RAY_STOP_SECONDS = 2.0
 """How long shutdown waits for Ray: a local Ray's processes to end, or a cluster to cancel our tasks."""
+CANCEL_GRACE_SECONDS = 1.0
+"""How long a cancelled task may take to hear its board before its process is stopped: a task that is still
+compiling its kernels, or inside one long compiled call, reports nothing (a cancelled batch ran on 22-31 s)."""
+RAY_RETRY_MAX_SECONDS = 60.0
+"""The longest wait between two tries to start or reach Ray (1, 2, 4 ... s before it)."""
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 _PATH = re.compile(r"(?:/[\w.\-]+){2,}")
 
@@ -107,6 +112,9 @@ class Running:
     claim: queue.Claim
     ref: Any
     cancel_sent: bool = False
+    cancel_sent_at: float = 0.0
+    forced: bool = False
+    """The task did not stop within ``CANCEL_GRACE_SECONDS`` of its cancel: its process was stopped."""
 
 
 def ensure_ray(settings: Settings) -> bool:
@@ -148,6 +156,14 @@ class Worker:
         self._gpu = False
         self._started_ray = False
         self.ray_ready = threading.Event()
+        self._ray_starting = False
+        self._ray_since = 0.0
+        self._ray_error: str | None = None
+        self._ray_failures = 0
+        self._ray_retry_at = 0.0
+        self._listed = True
+        self._taking: tuple[Any, Any] | None = None
+        """The board's pending answers (progress, checkpoints) of the last ``_push_progress``."""
 
     # -- lifecycle -------------------------------------------------------------------------
 
@@ -216,9 +232,18 @@ class Worker:
     def _beat_once(self) -> None:
         with self._lock:
             claims = [r.claim for r in self.running.values()]
+        problem = self.ray_problem()
         with self.sessions.begin() as session:
-            lost = queue.heartbeat(session, self.id, claims)
+            if problem is None:
+                lost = queue.heartbeat(session, self.id, claims)
+            else:  # not a worker that will pick jobs up: off the live list, and the queue says why
+                lost = set()
+                queue.note_waiting(session, self.id, problem)
             queue.requeue_stale(session, self.settings.stale_seconds, self.settings.max_attempts)
+            queue.forget_dead_workers(session, self.settings.stale_seconds)
+        if problem is not None and self._listed:
+            log.error("worker %s: not ready: %s", self.id, problem)
+        self._listed = problem is None
         if lost:
             with self._lock:
                 self.lost |= lost
@@ -238,7 +263,11 @@ class Worker:
                 with self.sessions() as session:
                     if not queue.has_queued(session):
                         return
+                if time.monotonic() < self._ray_retry_at:
+                    return
                 self._start_ray()
+                if not self.ray_ready.is_set():
+                    return
             with self.sessions.begin() as session:
                 claim = queue.claim(session, self.id)
                 if claim is None:
@@ -255,10 +284,45 @@ class Worker:
             log.info("worker %s: started job %s (attempt %d)", self.id, claim[0], claim[1])
 
     def _start_ray(self) -> None:
-        self._started_ray = ensure_ray(self.settings)
-        self._gpu = ray_has_gpu()
-        self._board = ProgressBoard.remote()  # type: ignore[attr-defined]
+        """Start (or reach) Ray; on failure retry after a backoff (1, 2, 4 ... 60 s). ``ray.init`` can hang for
+        minutes (an address where nothing listens, raylet agents that time out): the heartbeat thread reports
+        that meanwhile (``ray_problem``). It runs on the loop thread: Ray's calls hang from a thread other
+        than the one that started it once that one has ended."""
+        self._ray_since = time.monotonic()
+        self._ray_starting = True
+        try:
+            self._started_ray = ensure_ray(self.settings)
+            self._gpu = ray_has_gpu()
+            self._board = ProgressBoard.remote()  # type: ignore[attr-defined]
+        except Exception as exc:
+            self._ray_starting = False
+            self._ray_failures += 1
+            self._ray_error = short_error(exc)
+            self._ray_retry_at = time.monotonic() + min(RAY_RETRY_MAX_SECONDS, 2.0 ** (self._ray_failures - 1))
+            log.error("worker %s: Ray did not start (try %d): %s", self.id, self._ray_failures, self._ray_error, exc_info=exc)
+            with contextlib.suppress(Exception):
+                ray.shutdown()  # what a failed start left behind
+            return
+        self._ray_starting = False
+        self._ray_error = None
+        self._ray_failures = 0
         self.ray_ready.set()
+        log.info("worker %s: Ray is ready", self.id)
+
+    def ray_problem(self) -> str | None:
+        """Why this worker cannot run jobs now (None while it can, or has not needed Ray yet): Ray failed to
+        start, or has been starting for over ``ray_start_seconds``."""
+        if self.ray_ready.is_set():
+            return None
+        where = f"Ray at {self.settings.ray_address}" if self.settings.ray_address else "the local Ray"
+        starting = self._ray_starting
+        if starting and time.monotonic() - self._ray_since > self.settings.ray_start_seconds:
+            last = f"; the last try failed: {self._ray_error}" if self._ray_error else ""
+            return f"{where} has not started after {time.monotonic() - self._ray_since:.0f} s{last}"
+        if not starting and self._ray_error is not None:
+            wait = max(0.0, self._ray_retry_at - time.monotonic())
+            return f"{where} failed to start ({self._ray_failures} tries): {self._ray_error}; next try in {wait:.0f} s"
+        return None
 
     def _collect(self) -> None:
         if not self.running:
@@ -279,13 +343,18 @@ class Worker:
         except Cancelled as exc:
             self._mark(claim, JobStatus.CANCELLED, error=short_error(exc))
         except TaskCancelledError:
-            return  # we cancelled it: the job was lost or we are shutting down
+            if run.forced:  # a cancel it did not hear in time
+                self._mark(claim, JobStatus.CANCELLED, error="cancelled (its task was stopped)")
+            return  # else we cancelled it: the job was lost or we are shutting down
         except Interrupted as exc:  # its process got SIGTERM after saving a checkpoint: the retry resumes
             self._retry_or_fail(claim, str(exc))
         except FlowRouteError as exc:
             log.info("worker %s: job %s refused its input: %s", self.id, claim[0], short_error(exc))
             self._mark(claim, JobStatus.FAILED, error=short_error(exc))
         except RayError as exc:
+            if run.forced:  # its process was stopped on a cancel
+                self._mark(claim, JobStatus.CANCELLED, error="cancelled (its task was stopped)")
+                return
             log.error("worker %s: job %s: Ray error", self.id, claim[0], exc_info=exc)
             self._retry_or_fail(claim, short_error(exc))
         except Exception as exc:
@@ -333,19 +402,30 @@ class Worker:
             ray.cancel(run.ref, force=True)
 
     def _push_progress(self) -> None:
+        """Write the progress and checkpoints the board holds, without waiting for it: a board that is still
+        starting (its actor's process, seconds on a loaded host) held the loop, and the cancels behind it, for 10-30 s."""
         if not self.running or self._board is None:
             return
-        snapshot: dict[str, dict[str, Any]] = ray.get(self._board.take.remote())
+        if self._taking is None:
+            self._taking = (self._board.take.remote(), self._board.take_checkpoints.remote())
+        ready, _ = ray.wait(list(self._taking), num_returns=2, timeout=0)
+        if len(ready) < 2:
+            return  # asked; the answers are read on a later turn of the loop
+        snapshot, taken = ray.get(list(self._taking))
+        self._taking = None
         with self.sessions.begin() as session:
             for job_id, progress in snapshot.items():
                 run = self.running.get(job_id)
                 if run is not None:
                     queue.record_progress(session, self.id, run.claim, progress)
-        self._store_checkpoints(dict(self.running))
+        self._store_checkpoints(dict(self.running), taken)
 
-    def _store_checkpoints(self, running: dict[str, Running]) -> None:
-        """Write the DQN checkpoints the board holds, fenced like progress (a lost job's are dropped)."""
-        taken: dict[str, bytes] = ray.get(self._board.take_checkpoints.remote())
+    def _store_checkpoints(self, running: dict[str, Running], taken: dict[str, bytes] | None = None) -> None:
+        """Write the DQN checkpoints the board holds (``taken``, or asked for now), fenced like progress (a lost job's are dropped)."""
+        if taken is None:
+            taken = ray.get(self._board.take_checkpoints.remote())
+            if self._taking is not None:  # a take still pending holds the older ones
+                taken = {**ray.get(self._taking[1]), **taken}
         for job_id, data in taken.items():
             run = running.get(job_id)
             if run is None:
@@ -355,6 +435,13 @@ class Worker:
                     checkpoints.save(session, job_id, data)
 
     def _forward_cancels(self) -> None:
+        """Tell the board which jobs to stop; stop the process of one that has not within ``CANCEL_GRACE_SECONDS``."""
+        now = time.monotonic()
+        for job_id, run in list(self.running.items()):
+            if run.cancel_sent and not run.forced and now - run.cancel_sent_at >= CANCEL_GRACE_SECONDS:
+                run.forced = True
+                log.info("worker %s: job %s did not stop within %g s of its cancel; stopping its task", self.id, job_id, CANCEL_GRACE_SECONDS)
+                ray.cancel(run.ref, force=True)
         pending = [job_id for job_id, r in self.running.items() if not r.cancel_sent]
         if not pending:
             return
@@ -362,4 +449,5 @@ class Worker:
             wanted = queue.cancel_requested(session, pending)
         for job_id in wanted:
             self.running[job_id].cancel_sent = True
+            self.running[job_id].cancel_sent_at = now
             self._board.cancel.remote(job_id)

@@ -23,7 +23,7 @@ import socket
 from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import and_, case, delete, func, select, update
+from sqlalchemy import and_, case, delete, func, or_, select, update
 from sqlalchemy.orm import Session, aliased
 
 from app.storage.models import JobRecord, JobStatus, WorkerRecord, utcnow
@@ -254,6 +254,33 @@ def requeue_stale(session: Session, stale_seconds: float, max_attempts: int) -> 
 
 def forget_worker(session: Session, worker_id: str) -> None:
     session.execute(delete(WorkerRecord).where(WorkerRecord.id == worker_id))
+
+
+def forget_dead_workers(session: Session, stale_seconds: float) -> int:
+    """Drop the rows of workers whose heartbeat is older than ``stale_seconds`` (killed ones never say goodbye;
+    their jobs are requeued by ``requeue_stale``). Returns how many."""
+    cutoff = utcnow() - timedelta(seconds=stale_seconds)
+    return int(session.execute(delete(WorkerRecord).where(WorkerRecord.heartbeat_at < cutoff)).rowcount)  # type: ignore[attr-defined]
+
+
+WAITING = "waiting: "
+"""How a queued job's ``error`` starts while the worker that would run it cannot (``note_waiting``); a claim clears it."""
+
+
+def note_waiting(session: Session, worker_id: str, reason: str) -> None:
+    """A worker that cannot run jobs (its Ray does not start): off the live list, and every queued job says why."""
+    forget_worker(session, worker_id)
+    session.execute(
+        update(JobRecord)
+        .where(JobRecord.status == Q.value, or_(JobRecord.error.is_(None), JobRecord.error.startswith(WAITING)))
+        .values(error=WAITING + reason)
+    )
+
+
+def waiting_reason(session: Session) -> str | None:
+    """Why queued jobs wait, as the last worker that could not run them said (``note_waiting``)."""
+    row = session.scalar(select(JobRecord.error).where(JobRecord.status == Q.value, JobRecord.error.startswith(WAITING)).limit(1))
+    return None if row is None else row[len(WAITING) :]
 
 
 def live_workers(session: Session, stale_seconds: float) -> int:

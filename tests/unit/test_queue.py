@@ -9,14 +9,14 @@ from datetime import timedelta
 from pathlib import Path
 
 import pytest
-from sqlalchemy import text
+from sqlalchemy import select, text
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.storage import queue
 from app.storage.db import make_engine, make_session_factory
 from app.storage.migrate import upgrade
-from app.storage.models import BatchRecord, FieldRecord, JobRecord, JobStatus, utcnow
+from app.storage.models import BatchRecord, FieldRecord, JobRecord, JobStatus, WorkerRecord, utcnow
 from tests.integration.conftest import Database, postgres_available
 
 
@@ -125,3 +125,17 @@ def test_transition_table() -> None:
     assert not queue.allowed(JobStatus.SUCCEEDED, JobStatus.QUEUED)
     assert not queue.allowed(JobStatus.QUEUED, JobStatus.SUCCEEDED)
     assert all(not queue.TRANSITIONS[s] for s in JobStatus if s.is_terminal)
+
+
+def test_a_live_workers_heartbeat_drops_dead_workers_rows(sessions: sessionmaker[Session]) -> None:
+    """A SIGKILLed worker never says goodbye: its row stayed in ``workers`` for good (issue 18)."""
+    from app.settings import Settings
+    from workers.runner import Worker
+
+    with sessions.begin() as session:
+        session.add(WorkerRecord(id="dead-1", host="h", pid=1, heartbeat_at=utcnow() - timedelta(hours=1)))
+        session.add(WorkerRecord(id="quiet-2", host="h", pid=2, heartbeat_at=utcnow() - timedelta(seconds=5)))  # within its lease
+    Worker(Settings(stale_seconds=30), sessions, worker_id="live-3")._beat_once()  # a real worker's beat, no Ray needed
+    with sessions() as session:
+        rows = {w.id for w in session.scalars(select(WorkerRecord))}
+        assert rows == {"quiet-2", "live-3"} and queue.live_workers(session, 30) == 2

@@ -9,7 +9,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 
 from app.api.deps import SessionDep, SessionRoute, SettingsDep
-from app.storage.queue import live_workers
+from app.storage.queue import live_workers, waiting_reason
 
 router = APIRouter(tags=["health"], route_class=SessionRoute)
 
@@ -22,12 +22,15 @@ def healthz() -> dict[str, str]:
 
 @router.get("/readyz", responses={503: {"description": "database or worker pool unreachable"}})
 def readyz(session: SessionDep, settings: SettingsDep) -> Any:
-    """Ready when the database answers and at least one worker has a fresh heartbeat."""
+    """Ready when the database answers and at least one worker has a fresh heartbeat; a worker whose Ray does not
+    start is not counted, and the 503 says why (``reason``, as its queued jobs' ``error`` does)."""
     try:
         session.execute(text("SELECT 1"))
         workers = live_workers(session, settings.stale_seconds)
+        waiting = None if workers else waiting_reason(session)
     except Exception as exc:
         return JSONResponse(status_code=503, content={"status": "unavailable", "database": f"error: {type(exc).__name__}", "workers": 0})
     if workers == 0:
-        return JSONResponse(status_code=503, content={"status": "unavailable", "database": "ok", "workers": 0})
+        reason = waiting or f"no worker has sent a heartbeat in the last {settings.stale_seconds:g} s"
+        return JSONResponse(status_code=503, content={"status": "unavailable", "database": "ok", "workers": 0, "reason": reason})
     return {"status": "ready", "database": "ok", "workers": workers}

@@ -20,7 +20,14 @@ from app.domain.navigation import kernels as k
 from app.domain.navigation.rewards import Reward
 from app.domain.navigation.world import World
 
-CHUNK_EPISODES = 500  # episodes per compiled call, between progress reports
+CHUNK_STEPS = 100_000
+"""Vessel steps one compiled call may take (episodes x ``max_steps``) between two progress reports (where
+progress is written and a cancel heard): 500 episodes of ``max_steps`` 20,000 were 10M steps, tens of seconds."""
+
+
+def chunk_episodes(max_steps: int) -> int:
+    """Episodes per compiled call: 500 at the default 200 steps, fewer for longer episodes (same results)."""
+    return max(1, CHUNK_STEPS // max(1, max_steps))
 
 
 @dataclass(frozen=True)
@@ -157,7 +164,7 @@ def train_tabular(
     log = EpisodeLog(episodes)
     start = time.perf_counter()
     while log.done < episodes:
-        count = min(CHUNK_EPISODES, episodes - log.done)
+        count = min(chunk_episodes(world.max_steps), episodes - log.done)
         _run_episodes(
             a,
             q,
