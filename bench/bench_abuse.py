@@ -10,6 +10,9 @@ For each backend, one `flowroute serve` (no embedded worker, no viewer) and, at 
 - ``--time-uploads`` pairs of time-axis upload attacks (issue 18): a compressed file whose window
   holds 4.3 million values (60 x 60 nodes x 1,200 hourly steps: refused before decoding, 422 on
   ``time_end``) and one of 10,000 hourly steps on a 4 x 4 grid (accepted within seconds);
+- the time-varying plan attacks (issue 18), ``TIME_VARYING``, on a field with a drifting vortex:
+  each strategy at a fine step, ``replan`` with a 1 mm/s vessel, 1,000 ``timed`` starts (all to be
+  refused at once), and a client that hangs up after 1 s on an allowed plan (its work must stop);
 - a probe sending GET /healthz every 20 ms.
 Printed: /healthz p50/p99/max while the load ran, the server's RSS before and after, and whether
 it stayed up. Targets (issue 11): p99 <= 100 ms, server up, RSS growth <= 300 MB.
@@ -42,6 +45,40 @@ BOX = "-45.5,-27.5,-44.5,-27.0"
 TIME = "2024-03-01T11:00:00Z"
 STEPS = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85)
 """One vessel step per heavy plan: a planner of its own each (no cache hit), ~1e8 samples of work."""
+
+
+TIME_VARYING: list[tuple[str, dict[str, Any]]] = [
+    ("timed fine step", {"vessel": {"step_length": 0.05}, "strategy": "timed"}),
+    ("static fine step", {"vessel": {"step_length": 0.05}, "strategy": "static"}),
+    ("replan fine step", {"vessel": {"step_length": 0.05}, "strategy": "replan"}),
+    ("replan 1 mm/s", {"vessel": {"speed": 0.001, "step_length": 1.5}, "strategy": "replan"}),
+    ("1,000 timed starts", {"vessel": {"step_length": 3.0}, "starts": [[5 + (i % 40) * 0.5, 5 + (i // 40) * 0.5] for i in range(1000)]}),
+    ("hang up after 1 s", {"vessel": {"step_length": 2.0}, "starts": [[10, 20], [12, 80]], "hang_up": True}),
+]
+"""Plans on a drifting field that used to run for minutes and take 1.3-2.6 GB: refused (422) at once, or stopped when the client goes."""
+
+
+def drifting_field(client: httpx.Client) -> str:
+    """The Exp 1 box with one vortex drifting north at 0.5 m/s (a field that changes in time)."""
+    vortices = [
+        {"x": 30, "y": 30, "delta": 10, "gamma": -50},
+        {"x": 70, "y": 20, "delta": 10, "gamma": 50 + float(np.random.rand()), "drift": [0, 0.5]},
+    ]
+    body = {"source": "lamb", "name": f"abuse-drift-{uuid.uuid4().hex[:6]}", "bounds": EXP1["bounds"], "vortices": vortices}
+    response = client.post("/v1/fields", json=body)
+    response.raise_for_status()
+    return str(response.json()["id"])
+
+
+def time_varying_attack(base: str, field: str, attack: dict[str, Any]) -> str:
+    """One ``TIME_VARYING`` plan: its status and seconds (``gone`` for the client that hangs up)."""
+    body = {"goal": [100, 50], "starts": [[10, 20]], **{k: v for k, v in attack.items() if k != "hang_up"}}
+    started = time.monotonic()
+    try:
+        code = httpx.post(f"{base}/v1/fields/{field}/plan", json=body, timeout=1.0 if attack.get("hang_up") else 600).status_code
+    except httpx.ReadTimeout:
+        return f"gone {time.monotonic() - started:.1f}s"
+    return f"{code} {time.monotonic() - started:.2f}s"
 
 
 def rss_mb(pid: int) -> float:
@@ -89,6 +126,7 @@ def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path, time_up
         attacks = time_axis_attacks(tmp, time_uploads)
         with httpx.Client(base_url=base, timeout=1800) as client:  # one fine plan alone took 55-80 s on the shared 2-core machine
             field = exp1_field(client)
+            drifting = drifting_field(client)
             time.sleep(1.0)
             rss_before = rss_mb(proc.pid)
             latencies: list[float] = []
@@ -113,12 +151,18 @@ def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path, time_up
             prober = threading.Thread(target=probe, daemon=True)
             prober.start()
             started = time.monotonic()
-            with ThreadPoolExecutor(plans + uploads + len(attacks)) as pool:
+            with ThreadPoolExecutor(plans + uploads + len(attacks) + len(TIME_VARYING)) as pool:
                 plan_codes = pool.map(plan, STEPS[:plans])
                 upload_codes = pool.map(upload, files)
                 attack_codes = pool.map(lambda attack: upload(*attack), attacks)
+                varying = [pool.submit(time_varying_attack, base, drifting, attack) for _, attack in TIME_VARYING]
                 codes = list(plan_codes) + list(upload_codes) + list(attack_codes)
+                answers = {name: f.result() for (name, _), f in zip(TIME_VARYING, varying, strict=True)}
             wall = time.monotonic() - started
+            time.sleep(2.0)  # the abandoned plan's work stops within a fraction of a second: its log line says when
+            log_lines = (tmp / f"{backend}.log").read_text().splitlines()
+            stopped = [line.split("its work ")[-1] for line in log_lines if "the client is gone" in line]
+            answers["server stopped the abandoned work"] = "; ".join(stopped) or "NO"
             done.set()
             prober.join(60)
             up = proc.poll() is None
@@ -135,6 +179,7 @@ def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path, time_up
             "rss_before": rss_before,
             "rss_after": rss_after,
             "up": up,
+            "time_varying": answers,
         }
     finally:
         stop(proc)
@@ -160,7 +205,10 @@ def main() -> int:
             f"{r['max']:7.1f} {r['rss_before']:10.0f} {r['rss_after']:9.0f} {growth:7.0f}  {r['up']}"
         )
         ok &= r["up"] and r["p99"] <= 100 and growth <= 300
-    print("targets: p99 <= 100 ms, server up, RSS growth <= 300 MB:", "met" if ok else "NOT met")
+    for r in rows:
+        print(f"{r['backend']} time-varying plans: " + "; ".join(f"{name}: {answer}" for name, answer in r["time_varying"].items()))
+        ok &= all(a.startswith(("422", "gone", "stopped")) for a in r["time_varying"].values())
+    print("targets: p99 <= 100 ms, server up, RSS growth <= 300 MB, time-varying plans refused or stopped:", "met" if ok else "NOT met")
     return 0 if ok else 1
 
 
