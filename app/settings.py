@@ -52,7 +52,7 @@ class Settings(BaseSettings):
     cache_size: int = Field(default=64, ge=1, description="Policies, worlds and planners kept in memory.")
     route_cache_bytes: int = Field(default=256 * 1024 * 1024, ge=1024 * 1024, description="Memory for finished routes kept in the route cache (bytes, estimated).")
     max_plan_work: int = Field(
-        default=200_000_000, ge=1000, description="Cap on a planner build, estimated before it starts: lattice nodes x edges per node x collision samples per edge (a fine `vessel.step_length` is refused naming it)."
+        default=200_000_000, ge=1000, description="Cap on a route query's planner work, estimated before it starts: a build is lattice nodes x edges per node x collision samples per edge; on a field that changes in time each start's time-dependent search and each `replan` re-plan count too (refused naming `vessel.step_length`, `starts`, or `vessel.speed` / `strategy` for re-plans)."
     )
     max_route_points: int = Field(default=250_000, ge=100, description="Cap on one route answer, starts x `max_steps` (refused naming `max_steps`).")
     max_field_samples: int = Field(default=4_000_000, ge=1000, description="Cap on the samples a field's bounds need (the speed scan takes 400 along the shorter side): refuses elongated bounds.")
