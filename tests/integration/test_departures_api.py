@@ -25,7 +25,7 @@ def test_the_best_departure_in_a_window_over_http(client: httpx.Client, service:
     assert job.status_code == 202, job.text
     wait_for_job(client, job.json()["id"], {"succeeded"}, timeout=120)
     body = {**PROBLEM, "starts": STARTS, "window": [0, 40], "every": "PT10S", "arrive_by": ARRIVE_BY}
-    r = client.post(f"/v1/fields/{field_id}/departures", json=body)
+    r = client.post(f"/v1/fields/{field_id}/departures", json=body, timeout=300)  # Ray's workers may compile the planner first
     assert r.status_code == 200, r.text
     answer = r.json()
     assert "departures: 5 departures x 2 starts on ray" in server_log_tail(service)  # the service's Ray ran them

@@ -14,9 +14,9 @@ STARTS = [[5.0, 20.0], [5.0, 30.0]]
 def test_plan_all_answers_each_strategy_once(client: httpx.Client) -> None:
     field_id = client.post("/v1/fields", json=DRIFTING).json()["id"]
     body = {**PROBLEM, "starts": STARTS, "departure": 10}
-    alone = client.post(f"/v1/fields/{field_id}/plan", json={**body, "strategy": "static"})  # (compiles the planners first)
+    alone = client.post(f"/v1/fields/{field_id}/plan", json={**body, "strategy": "static"}, timeout=300)  # compiles the planners first
     assert alone.status_code == 200, alone.text
-    r = client.post(f"/v1/fields/{field_id}/plan", json={**body, "strategy": "all"})
+    r = client.post(f"/v1/fields/{field_id}/plan", json={**body, "strategy": "all"}, timeout=300)
     assert r.status_code == 200, r.text
     answer = r.json()
     assert answer["strategy"] == "all"
