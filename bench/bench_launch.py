@@ -119,6 +119,7 @@ def main() -> None:
     request = check_sweep(planner, scenario.starts, window, DAY)
     routes, seq_s = timed(lambda: run_sequential(TimedPlanner(world), request))
     par_routes, par_s = timed(lambda: run_pool(TimedPlanner(world), request, args.workers))
+    one_s = min(one_s, timed(one)[1])  # the baseline before and after the sweeps: the shared machine's load moves
     same = all(a.effort == b.effort for ra, rb in zip(routes, par_routes, strict=True) for a, b in zip(ra, rb, strict=True))
     answer = sweep_answer(par_routes, request, planner)
     by = check_sweep(planner, scenario.starts, window, DAY, deadline)
@@ -131,7 +132,9 @@ def main() -> None:
     print(f"vessel {SPEED} m/s, max_through_water {CAP} m/s; {os.cpu_count()} cores (loaded: shared machine)\n")
     print("| sweep | routes | seconds | x one departure | target |")
     print("|---|---|---|---|---|")
-    print(f"| one departure ({len(scenario.starts)} starts, lattice built) | {len(scenario.starts)} | {one_s:.1f} | 1.0 | |")
+    print(
+        f"| one departure ({len(scenario.starts)} starts, lattice built; the faster of two runs) | {len(scenario.starts)} | {one_s:.1f} | 1.0 | |"
+    )
     print(f"| {len(request.departures)} departures, sequential | {n} | {seq_s:.1f} | {seq_s / one_s:.2f} | |")
     ok = "met" if par_s <= 4 * one_s else "MISSED"
     print(f"| {len(request.departures)} departures, {args.workers} processes | {n} | {par_s:.1f} | {par_s / one_s:.2f} | <= 4 ({ok}) |")
