@@ -125,3 +125,30 @@ def test_cli_trains_and_routes_with_pqn(tmp_path: Path) -> None:
     routes = json.loads(run.stdout)
     assert [r["start"] for r in routes] == [[10, 20], [12, 80], [20, 85], [80, 10]]
     assert all(len(r["points"]) == r["steps"] + 1 for r in routes)
+
+
+class MemoryStore:
+    """A ``CheckpointStore`` in memory."""
+
+    def __init__(self) -> None:
+        self.latest: bytes | None = None
+
+    def load(self) -> bytes | None:
+        return self.latest
+
+    def save(self, data: bytes) -> None:
+        self.latest = data
+
+
+def test_a_run_resumes_from_its_checkpoint(corridor_world: World) -> None:
+    """Checkpoints are read back by the weights-only loader, and a resumed run keeps the saved network and episode log."""
+    store = MemoryStore()
+    hyper = {**SMALL_PQN, "checkpoint_every_s": 1e-6}  # a checkpoint after every update, the last one after the final update
+    first = train(corridor_world, Algorithm.PQN, Reward.ENERGY, 60, seed=1, hyperparameters=hyper, checkpoint=store)
+    assert store.latest is not None
+    again = train(corridor_world, Algorithm.PQN, Reward.ENERGY, 60, seed=1, hyperparameters=hyper, checkpoint=store)
+    pa, pb = first.policy, again.policy
+    assert isinstance(pa, NetworkPolicy) and isinstance(pb, NetworkPolicy) and pb.meta["resumed"] == 1
+    for (wa, ba), (wb, bb) in zip(pa.layers + pa.norms, pb.layers + pb.norms, strict=True):
+        assert np.array_equal(wa, wb) and np.array_equal(ba, bb)
+    assert np.array_equal(first.log.returns, again.log.returns)
