@@ -14,6 +14,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from fastapi import Query, Request, Response
 from fastapi.exceptions import RequestValidationError
+from pydantic import BaseModel
 
 from app.domain.errors import InvalidInput
 from app.domain.export import MEDIA_TYPES, RouteFormat, render_routes
@@ -88,8 +89,16 @@ def require_finite(paths: list[dict[str, Any]]) -> None:
         raise RequestValidationError([{"loc": ("body",), "msg": reason, "type": "not_finite"}])
 
 
-def route_document(routes: list[Route], fmt: RouteFormat, algorithm: str, echo: dict[str, Any] | None = None) -> Response:
-    """The JSON answer (with the request's ``echo`` keys), or the GeoJSON / GPX / RTZ document of the routes.
+def request_of(request: Request, body: BaseModel) -> dict[str, Any]:
+    """What a route request asked, as its ``provenance`` hashes it: method, path and JSON body (not the format)."""
+    return {"method": request.method, "path": request.url.path, "body": body.model_dump(mode="json")}
+
+
+def route_document(
+    routes: list[Route], fmt: RouteFormat, algorithm: str, echo: dict[str, Any] | None = None, provenance: dict[str, Any] | None = None
+) -> Response:
+    """The JSON answer (with the request's ``echo`` keys and ``provenance``), or the GeoJSON / GPX / RTZ document of
+    the routes, which carries the ``provenance`` too.
 
     JSON is encoded here, not re-validated against ``PathsOut``: the routes are built by our own
     code in that shape, and validating a thousand points per route cost more than computing it.
@@ -99,9 +108,10 @@ def route_document(routes: list[Route], fmt: RouteFormat, algorithm: str, echo: 
     paths = [r.public for r in routes]
     require_finite(paths)
     if fmt is RouteFormat.JSON:
-        return Response(json.dumps({"units": UNITS, **(echo or {}), "paths": paths}, allow_nan=False), media_type="application/json")
+        answer = {"units": UNITS, **(echo or {}), "paths": paths, **({} if provenance is None else {"provenance": provenance})}
+        return Response(json.dumps(answer, allow_nan=False), media_type="application/json")
     try:
-        content, media_type = render_routes(routes, fmt, algorithm)
+        content, media_type = render_routes(routes, fmt, algorithm, provenance=provenance)
     except InvalidInput as exc:
         raise RequestValidationError([{"loc": ("query", "format"), "msg": exc.reason, "type": "invalid_input"}]) from None
     return Response(content, media_type=media_type)

@@ -214,15 +214,47 @@ def _routes(
     return attach_effort_ratios(paths, reference)
 
 
-def _emit(paths: list[PathResult], fmt: str | None, scenario: Scenario, algorithm: str | None, strategy: str | None = None) -> None:
-    """A table for people, or a ``--format`` document of the route values (the API's route objects)."""
+def _provenance(args: argparse.Namespace, scenario: Scenario) -> dict[str, Any]:
+    """The ``provenance`` a ``--format`` document carries: the scenario's field (a NetCDF file's name and sha256 and
+    its cut, or the analytic parameters), the data's span, and the hash of the command (the scenario by its sha256)."""
+    import hashlib
+
+    from app.domain.fields.lamb import LambField
+    from app.domain.routes.provenance import analytic_source, provenance, request_sha256
+
+    with args.scenario.open("rb") as f:
+        scenario_sha256 = hashlib.file_digest(f, "sha256").hexdigest()
+    source: dict[str, Any]
+    if isinstance(scenario.flow, LambField):
+        source = analytic_source(scenario.flow)
+    else:
+        spec = json.loads(args.scenario.read_text()).get("field", {})
+        with (args.scenario.parent / spec["netcdf"]).open("rb") as f:
+            sha256 = hashlib.file_digest(f, "sha256").hexdigest()
+        cut = {key: spec[key] for key in ("bbox", "time", "depth") if key in spec}
+        source = {"source": "netcdf", "file": Path(spec["netcdf"]).name, "sha256": sha256, **cut}
+    asked = {key: value for key, value in vars(args).items() if key not in ("handler", "format", "scenario", "policy")}
+    request = {"command": args.command, "scenario_sha256": scenario_sha256, "args": asked}
+    return provenance(request_sha256(source)[:32], source, scenario.flow, request)
+
+
+def _emit(
+    paths: list[PathResult],
+    fmt: str | None,
+    scenario: Scenario,
+    algorithm: str | None,
+    strategy: str | None = None,
+    about: dict[str, Any] | None = None,
+) -> None:
+    """A table for people, or a ``--format`` document of the route values (the API's route objects; GeoJSON, GPX and
+    RTZ with ``about``, the answer's provenance)."""
     from app.domain.export import render_routes
     from app.domain.routes import build_route
 
     if fmt is not None:
         planned = strategy is not None
         routes = [build_route(p, scenario.world, planned, p.extra.pop("strategy", strategy)) for p in paths]  # plan_all's: each its own
-        content = render_routes(routes, fmt, algorithm)[0]
+        content = render_routes(routes, fmt, algorithm, provenance=about)[0]
         sys.stdout.write(content if content.endswith("\n") else content + "\n")  # the API's document, byte for byte
         return
     print(f"{'start':>16} {'reached':>7} {'steps':>5} {'effort':>9} {'time s':>8} {'dist m':>8} {'ratio':>6}")
@@ -294,7 +326,7 @@ def cmd_route(args: argparse.Namespace) -> int:
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
     paths = _routes(scenario, policy, _starts(scenario, args), departure=_departure(scenario, args.departure))
-    _emit(paths, args.format, scenario, policy.meta.get("algorithm"))
+    _emit(paths, args.format, scenario, policy.meta.get("algorithm"), about=_provenance(args, scenario))
     return 0
 
 
@@ -313,7 +345,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return 0
     strategy = Strategy.parse(args.strategy)
     paths = plan_routes(scenario.world, _starts(scenario, args), strategy, _departure(scenario, args.departure), arrive_by=arrive_by)
-    _emit(paths, args.format, scenario, "planner", strategy.value)
+    _emit(paths, args.format, scenario, "planner", strategy.value, _provenance(args, scenario))
     return 0
 
 
@@ -325,7 +357,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
     paths = _routes(scenario, policy, _starts(scenario, args), departure=_departure(scenario, args.departure))
-    _emit(paths, args.format, scenario, policy.meta.get("algorithm"))
+    _emit(paths, args.format, scenario, policy.meta.get("algorithm"), about=_provenance(args, scenario))
     return 0
 
 

@@ -87,11 +87,14 @@ TOTALS = ("reached", "steps", "effort", "time", "distance", "effort_ratio", "dep
 """The route answer's keys each GeoJSON feature carries as properties."""
 
 
-def to_geojson(routes: list[Route], algorithm: str | None = None, geographic: bool | None = None) -> dict[str, Any]:
+def to_geojson(
+    routes: list[Route], algorithm: str | None = None, geographic: bool | None = None, provenance: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """A FeatureCollection with one LineString per route; its totals, clock and CRS in the properties.
 
     Each feature carries ``point_time`` (s after departure, one per coordinate) and, on a geographic
-    field, ``datetimes`` (ISO-8601 UTC, one per coordinate: the moving-features convention).
+    field, ``datetimes`` (ISO-8601 UTC, one per coordinate: the moving-features convention); the
+    collection carries the answer's ``provenance``.
     ``geographic=None`` decides from the routes (lon/lat when they all carry it). A route that
     never moved (a single point) repeats it, since a LineString needs two positions.
     """
@@ -121,12 +124,15 @@ def to_geojson(routes: list[Route], algorithm: str | None = None, geographic: bo
                 "properties": properties,
             }
         )
-    return {"type": "FeatureCollection", "features": features}
+    doc: dict[str, Any] = {"type": "FeatureCollection", "features": features}
+    if provenance is not None:  # a foreign member (RFC 7946 section 6.1)
+        doc["provenance"] = provenance
+    return doc
 
 
-def to_gpx(routes: list[Route], algorithm: str | None = None) -> str:
+def to_gpx(routes: list[Route], algorithm: str | None = None, provenance: dict[str, Any] | None = None) -> str:
     """GPX 1.1 with one ``<rte>`` per route, as OpenCPN and chart plotters import it; each ``<rtept>``
-    carries its ``<time>`` (the ETA on the route's clock).
+    carries its ``<time>`` (the ETA on the route's clock); the metadata's extensions carry the ``provenance`` (JSON).
 
     Raises ``InvalidInput("format", ...)`` unless every route carries lon/lat.
     """
@@ -136,6 +142,10 @@ def to_gpx(routes: list[Route], algorithm: str | None = None) -> str:
     root = ET.Element(f"{{{GPX_NS}}}gpx", {"version": "1.1", "creator": "FlowRoute"})
     metadata = ET.SubElement(root, f"{{{GPX_NS}}}metadata")
     ET.SubElement(metadata, f"{{{GPX_NS}}}name").text = f"FlowRoute {algorithm or 'routes'}"
+    if provenance is not None:
+        ET.register_namespace("flowroute", FLOWROUTE_NS)
+        extensions = ET.SubElement(metadata, f"{{{GPX_NS}}}extensions")
+        ET.SubElement(extensions, f"{{{FLOWROUTE_NS}}}provenance").text = json.dumps(provenance, sort_keys=True)
     label = algorithm or "route"
     for i, route in enumerate(routes):
         path = route.path
@@ -159,10 +169,11 @@ def to_gpx(routes: list[Route], algorithm: str | None = None) -> str:
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def to_rtz(routes: list[Route], algorithm: str | None = None) -> str:
+def to_rtz(routes: list[Route], algorithm: str | None = None, provenance: dict[str, Any] | None = None) -> str:
     """RTZ 1.2 of one route: waypoints where it turns (``Route.thinned``), unique ids 1..n, rhumb-line legs
     (straight in the conformal frame), and a ``calculated`` schedule with each waypoint's ETA on the route's
-    clock. The route extension states the thinning's effort error and the bound it was held to.
+    clock. The route extension states the thinning's effort error and the bound it was held to, and a
+    second one the ``provenance`` (JSON).
 
     Raises ``InvalidInput("format", ...)`` unless there is exactly one route and it carries lon/lat.
     """
@@ -194,8 +205,9 @@ def to_rtz(routes: list[Route], algorithm: str | None = None) -> str:
     calculated = ET.SubElement(schedule, f"{{{RTZ_NS}}}calculated")
     for n, t in enumerate(times, start=1):
         ET.SubElement(calculated, f"{{{RTZ_NS}}}scheduleElement", {"waypointId": str(n), ("etd" if n == 1 else "eta"): iso_utc(t)})
+    extensions = ET.SubElement(root, f"{{{RTZ_NS}}}extensions")
     extension = ET.SubElement(
-        ET.SubElement(root, f"{{{RTZ_NS}}}extensions"),
+        extensions,
         f"{{{RTZ_NS}}}extension",
         {"manufacturer": "FlowRoute", "name": "effort", "version": "1.0"},
     )
@@ -220,25 +232,33 @@ def to_rtz(routes: list[Route], algorithm: str | None = None) -> str:
             "method": "Douglas-Peucker in the frame, no leg across land",
         },
     )
+    if provenance is not None:
+        about = ET.SubElement(extensions, f"{{{RTZ_NS}}}extension", {"manufacturer": "FlowRoute", "name": "provenance", "version": "1.0"})
+        ET.SubElement(about, f"{{{FLOWROUTE_NS}}}provenance").text = json.dumps(provenance, sort_keys=True)
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def render_routes(
-    routes: list[Route], fmt: RouteFormat | str, algorithm: str | None = None, geographic: bool | None = None
+    routes: list[Route],
+    fmt: RouteFormat | str,
+    algorithm: str | None = None,
+    geographic: bool | None = None,
+    provenance: dict[str, Any] | None = None,
 ) -> tuple[str, str]:
     """The routes as a ``fmt`` document: ``(content, media_type)``, for the CLI and the API.
 
     ``json`` is the list of the routes' JSON objects (the API's ``paths``); ``geojson`` and ``gpx`` as above.
-    ``geographic`` forces lon/lat (True) or meters (False); None decides from the routes.
+    ``geographic`` forces lon/lat (True) or meters (False); None decides from the routes. GeoJSON, GPX and
+    RTZ carry ``provenance`` when given (the JSON list is the routes alone: the answer's envelope carries it).
     """
     kind = fmt if isinstance(fmt, RouteFormat) else RouteFormat.parse(fmt)
     if kind is RouteFormat.JSON:
         content = json.dumps([r.public for r in routes])
     elif kind is RouteFormat.GEOJSON:
-        content = json.dumps(to_geojson(routes, algorithm, geographic))
+        content = json.dumps(to_geojson(routes, algorithm, geographic, provenance))
     else:
         if geographic is False:
             raise InvalidInput("format", f"{kind.value.upper()} needs lon/lat; it cannot carry metric coordinates")
-        content = to_gpx(routes, algorithm) if kind is RouteFormat.GPX else to_rtz(routes, algorithm)
+        content = to_gpx(routes, algorithm, provenance) if kind is RouteFormat.GPX else to_rtz(routes, algorithm, provenance)
     return content, MEDIA_TYPES[kind]

@@ -123,6 +123,11 @@ class PathsOut(BaseModel):
         default=None, description="Job paths: the reference of effort_ratio; /plan: the planner that made the routes (see the request; all: each route's own)."
     )
     paths: list[PathPublic]
+    provenance: dict[str, Any] | None = Field(
+        default=None,
+        description="What the answer stands on: field_id, the field's source (file name and sha256, CMEMS dataset id and version, "
+        "or the analytic parameters), data_span, request_sha256 (of the method, path and JSON body) and flowroute_version.",
+    )
 
 
 class EvaluationOut(PathsOut):

@@ -27,6 +27,7 @@ from app.domain.fields.projection import GeoFrame
 from app.domain.navigation.paths import PathResult, rollout
 from app.domain.navigation.world import World
 from app.domain.routes import Route, build_route
+from app.domain.routes.provenance import provenance
 from app.schemas.fields import PlanRequest
 from app.services import heap
 from app.services.cache import BuildOnceLRU
@@ -40,7 +41,7 @@ from app.services.sources import geo_frame
 from app.services.worlds import WorldSpec
 from app.settings import Settings
 from app.storage.blobs import get_blob
-from app.storage.models import JobRecord, JobStatus
+from app.storage.models import FieldRecord, JobRecord, JobStatus
 
 RESULT_CACHE_SIZE = 50_000
 POINT_BYTES = 200
@@ -74,11 +75,19 @@ class JobContext:
     policy: AnyPolicy
     geo: GeoFrame | None
     default_starts: tuple[Start, ...]
+    source: dict[str, Any]
+    """The field's source, as ``provenance`` states it (``field_source``)."""
 
 
 def planner_key(field_id: str, spec: WorldSpec) -> tuple[Any, ...]:
     """The navigation problem on a stored field: a job's routes and ``/plan`` on the same inputs share its planner."""
     return ("field", field_id, spec)
+
+
+def field_source(field: FieldRecord) -> dict[str, Any]:
+    """A stored field's source for ``provenance``: its name and spec (a file's sha256, a CMEMS dataset id and version
+    with the snapshot's key, or the analytic parameters), without the default starts."""
+    return {"name": field.name, **{key: value for key, value in field.spec.items() if key != "starts"}}
 
 
 def world_spec_of(job: JobRecord) -> WorldSpec:
@@ -143,9 +152,19 @@ class RouteService:
                 except (InvalidInput, zipfile.BadZipFile, EOFError, TypeError, IndexError) as exc:
                     # A damaged blob: the job cannot answer, the request was fine.
                     raise Conflict(f"job {job_id}'s stored policy cannot be read ({type(exc).__name__}); train it again") from None
-            return JobContext(job.id, job.algorithm, field.id, spec, world_for(field.id, flow, spec), policy, geo_frame(flow), starts)
+            return JobContext(job.id, job.algorithm, field.id, spec, world_for(field.id, flow, spec), policy, geo_frame(flow), starts, field_source(field))
 
         return self._jobs.get(job_id, build)
+
+    def job_provenance(self, job_id: str, request: Any) -> dict[str, Any]:
+        """The ``provenance`` of an answer about the job's routes for ``request``."""
+        ctx = self.job_context(job_id)
+        return provenance(ctx.field_id, ctx.source, ctx.world.flow, request)
+
+    def plan_provenance(self, session: Session, field_id: str, request: Any) -> dict[str, Any]:
+        """The ``provenance`` of a ``/plan`` answer on a stored field for ``request``."""
+        field = get_field(session, field_id)
+        return provenance(field.id, field_source(field), flow_of(session, field), request)
 
     def is_warm(self, job_id: str, starts: int, inline_points: int) -> bool:
         """Whether ``job_paths`` would only compute at most ``inline_points`` route points: the job's

@@ -1,8 +1,10 @@
 """One route, one answer: the real CLI and a real server give equal route objects (same keys, same
-numbers) for the same field, goal, start and departure, and GPX (each point's time) and RTZ equal from both."""
+numbers) for the same field, goal, start and departure, GPX (each point's time) and RTZ equal from both, and
+every answer and export states its provenance."""
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import subprocess
@@ -16,8 +18,9 @@ import httpx
 import numpy as np
 import pytest
 
+from app import __version__
 from app.cli import main
-from app.domain.export import GPX_NS, RTZ_NS
+from app.domain.export import FLOWROUTE_NS, GPX_NS, RTZ_NS
 from tests.integration.real_fields import in_process_server
 from tests.unit.currents_files import write_currents
 
@@ -100,18 +103,44 @@ def test_cli_and_api_give_equal_routes(
     if strategy == "timed":  # GPX from both: the same points, each with its time, rising from the departure
         by_api = client.post(f"/v1/fields/{field_id}/plan?format=gpx", json=body)
         assert by_api.status_code == 200 and main([*cli, "--format", "gpx"]) == 0
-        assert capsys.readouterr().out == by_api.text
+        assert routes_only(capsys.readouterr().out) == routes_only(by_api.text)  # their provenance differs (field, request)
         times = gpx_times(by_api.text)
         assert len(times) == len(served["points"]) and times[0].isoformat() == "2024-03-01T10:30:00+00:00"
         assert all(b > a for a, b in itertools.pairwise(times))
         rtz = client.post(f"/v1/fields/{field_id}/plan?format=rtz", json=body)  # RTZ from both: one document
         assert rtz.status_code == 200 and rtz.headers["content-type"].startswith("application/vnd.cirm.rtz+xml")
         assert main([*cli, "--format", "rtz"]) == 0
-        assert capsys.readouterr().out == rtz.text
+        assert routes_only(capsys.readouterr().out) == routes_only(rtz.text)
         root = ET.fromstring(rtz.text)
         assert root.tag == f"{{{RTZ_NS}}}route" and root.get("version") == "1.2"
+        # Provenance: the field (its file by sha256, computed here), the data's span, the request's hash, the version.
+        about = answer.json()["provenance"]
+        file_sha256 = hashlib.sha256(files[0].read_bytes()).hexdigest()
+        assert about["field_id"] == field_id and about["source"]["sha256"] == file_sha256 and about["flowroute_version"] == __version__
+        assert about["data_span"] == {"start": WINDOW[0], "end": WINDOW[1], "snapshots": 3}
+        again = client.post(f"/v1/fields/{field_id}/plan?format=geojson", json=body).json()["provenance"]
+        moved = client.post(f"/v1/fields/{field_id}/plan", json={**body, "starts_lonlat": [[-45.2, -27.3]]}).json()["provenance"]
+        assert again == about and moved["request_sha256"] != about["request_sha256"]
+        gpx_about = ET.fromstring(by_api.text).find(f"{{{GPX_NS}}}metadata/{{{GPX_NS}}}extensions/{{{FLOWROUTE_NS}}}provenance")
+        rtz_about = root.find(f"{{{RTZ_NS}}}extensions/{{{RTZ_NS}}}extension/{{{FLOWROUTE_NS}}}provenance")
+        assert gpx_about is not None and rtz_about is not None
+        assert json.loads(gpx_about.text or "") == json.loads(rtz_about.text or "") == about
+        assert main([*cli, "--format", "geojson"]) == 0
+        by_cli = json.loads(capsys.readouterr().out)["provenance"]
+        assert by_cli["source"]["sha256"] == file_sha256 and by_cli["source"]["file"] == "currents.nc"
+        assert by_cli["data_span"] == about["data_span"] and by_cli["flowroute_version"] == __version__
         two = client.post(f"/v1/fields/{field_id}/plan?format=rtz", json={**body, "starts_lonlat": [START, [-45.2, -27.3]]})
         assert two.status_code == 422 and two.json()["detail"][0]["loc"] == ["query", "format"] and "one route" in two.text
+
+
+def routes_only(text: str) -> str:
+    """An XML export without its provenance (GPX's metadata extensions, RTZ's provenance extension), canonical."""
+    root = ET.fromstring(text)
+    for parent in root.iter():
+        for child in list(parent):
+            if child.find(f"{{{FLOWROUTE_NS}}}provenance") is not None:
+                parent.remove(child)
+    return ET.canonicalize(ET.tostring(root, encoding="unicode"), strip_text=True)
 
 
 def haversine(a: np.ndarray, b: np.ndarray) -> np.ndarray:

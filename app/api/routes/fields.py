@@ -17,7 +17,7 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 from app.api.client_gone import unless_client_gone
 from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
 from app.api.errors import ServiceDown
-from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, route_document
+from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, request_of, route_document
 from app.api.middleware import MULTIPART_TYPE, media_type
 from app.domain.algorithms.cancel import CancelFlag
 from app.domain.errors import InvalidInput
@@ -193,7 +193,9 @@ async def plan(
 
     def answer(cancel: CancelFlag) -> Any:
         check_obstacles(settings, body.obstacles)
-        return route_document(routes.field_plan(session, field_id, body, cancel), fmt, "planner", {"strategy": body.strategy})
+        planned = routes.field_plan(session, field_id, body, cancel)
+        about = routes.plan_provenance(session, field_id, request_of(request, body))
+        return route_document(planned, fmt, "planner", {"strategy": body.strategy}, about)
 
     return await unless_client_gone(request, answer, f"POST /plan on field {field_id}")
 

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Request, Response, status
 
 from app.api.client_gone import unless_client_gone
 from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
-from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, require_finite, route_document
+from app.api.export import ROUTE_DOCUMENTS, FormatQuery, negotiate, request_of, require_finite, route_document
 from app.domain.algorithms.cancel import CancelFlag
 from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.jobs import CurveOut, JobCreate, JobPublic
@@ -88,7 +88,8 @@ async def job_paths(job_id: str, body: PathsRequest, routes: RoutesDep, request:
 
     def answer(cancel: CancelFlag | None = None) -> Response:
         paths, algorithm = routes.job_paths(job_id, body.starts, body.starts_lonlat, body.departure, body.strategy, cancel, body.arrive_by)
-        return route_document(paths, fmt, algorithm, {"strategy": body.strategy})
+        about = routes.job_provenance(job_id, request_of(request, body))
+        return route_document(paths, fmt, algorithm, {"strategy": body.strategy}, about)
 
     if routes.is_warm(job_id, len(body.starts or body.starts_lonlat or ()), INLINE_POINTS):
         return answer()
