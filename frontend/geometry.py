@@ -140,7 +140,8 @@ class FieldGrid:
         return self.lon is not None and self.lat is not None
 
     def to_lonlat(self, points: Any) -> FloatArray:
-        """(n, 2) m -> (n, 2) degrees, linear along each axis like the API's equirectangular frame."""
+        """(n, 2) m -> (n, 2) degrees, interpolated along each axis between the grid's own (x, lon) and (y, lat) pairs
+        (the API's conformal frame is aligned: longitude follows x alone and latitude y alone)."""
         assert self.lon is not None and self.lat is not None, "not a geographic field"
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
         return np.column_stack([_linear(p[:, 0], self.x, self.lon), _linear(p[:, 1], self.y, self.lat)])

@@ -2,7 +2,7 @@
 GeoJSON), path lon/lat. The one adapter for all of them: the service and the CLI both use it.
 
 The navigation core works in a local metric frame (SPEC 1). A geographic region is a lon/lat
-box mapped to that frame about its centre with :class:`GeoFrame` (equirectangular); this
+box mapped to that frame about its centre with :class:`GeoFrame` (conformal: ellipsoidal Mercator); this
 module turns what users write in degrees (boxes, goals, starts, GeoJSON obstacles) into
 metres, and metres back into lon/lat (``xy_to_lonlat``, which route values use). Every error is an ``InvalidInput`` naming the field.
 """
