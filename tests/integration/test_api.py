@@ -88,6 +88,9 @@ def test_submit_poll_succeed_then_route(client: httpx.Client) -> None:
     assert evaluation.status_code == 200, evaluation.text
     moved = evaluation.json()["field"]["vortices"][3]
     assert moved["x"] > 70 and moved["y"] < 30 and len(evaluation.json()["paths"]) == 4
+    about = evaluation.json()["provenance"]  # the job's field by its analytic parameters, the request (which vortex, how far) hashed
+    assert about["field_id"] == field_id and about["source"]["source"] == "lamb" and about["data_span"] is None
+    assert [v["gamma"] for v in about["source"]["vortices"]] == [-50, 50, 50, pytest.approx(50.1)]  # unique_field(client, 0.1)
 
     curve = client.get(f"/v1/jobs/{job['id']}/curve").json()
     assert len(curve["episodes"]) == len(curve["returns"]) == len(curve["smoothed"]) == 2000

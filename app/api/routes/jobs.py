@@ -104,6 +104,6 @@ async def evaluate(job_id: str, body: EvaluationRequest, routes: RoutesDep, requ
         routed, field = routes.evaluate(job_id, body.move_vortex, body.percent, body.starts, body.starts_lonlat, cancel)
         paths = [r.public for r in routed]
         require_finite(paths)
-        return {"units": UNITS, "paths": paths, "field": field}
+        return {"units": UNITS, "paths": paths, "field": field, "provenance": routes.job_provenance(job_id, request_of(request, body))}
 
     return await unless_client_gone(request, answer, f"POST /evaluations of job {job_id}")
