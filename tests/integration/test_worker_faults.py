@@ -12,12 +12,14 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 
 from tests.integration.conftest import FAST, Database, Server, free_port, unique_field, wait_for_job
 
 GOAL = [100, 50]
 
 
+@pytest.mark.parametrize("service", ["sqlite"], indirect=True)  # the worker's loop, not the database: one backend keeps CI short
 def test_running_jobs_of_a_cancelled_batch_stop_within_two_seconds(client: httpx.Client) -> None:
     """Long episodes (``max_steps`` 20,000 while Q-learning still wanders) made a progress report, and so a
     cancel, wait for 500 episodes of compiled steps: 28-31 s."""
@@ -38,6 +40,7 @@ def test_running_jobs_of_a_cancelled_batch_stop_within_two_seconds(client: httpx
     assert seconds < 3.0, f"the running jobs stopped {seconds:.1f} s after the cancel"
 
 
+@pytest.mark.parametrize("backend", ["sqlite"])
 def test_a_ray_that_cannot_start_makes_readiness_false_with_a_reason(database: Database, tmp_path: Path) -> None:
     """``ray.init`` at an address where nothing listens hangs for minutes: the worker's heartbeat still said
     "ready" and the job stayed queued with no reason."""

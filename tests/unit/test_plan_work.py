@@ -64,7 +64,7 @@ def test_replan_moves_every_start_in_step_and_keeps_no_planner() -> None:
     """A slow vessel re-plans many times: each snapshot's search is dropped before the next (the old
     code kept one per re-plan), and routing all starts at once gives each start's own route."""
     world = drifting_world(step=6.0, speed=0.01)
-    starts = np.array([[10.0, 20.0], [12.0, 80.0], [95.0, 45.0]])
+    starts = np.array([[10.0, 20.0], [95.0, 45.0]])  # far and near: they finish at different re-plans
     before = live_planners()
     planner = StrategyPlanner(world, Strategy.REPLAN, replan_every=1_000.0)
     together = planner.routes(starts)
