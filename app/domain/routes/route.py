@@ -2,9 +2,10 @@
 point, why it stopped, the lattice and strategy it was planned with.
 
 ``build_route`` is the one place these are derived from a ``PathResult`` (the rollout's or the
-planner's), with the world the route was made in; ``Route.to_dict`` is the one JSON object of a
-route (``PathPublic``): the API's ``/plan`` and ``/paths``, and the CLI's ``--format json``, print
-it. A key every route answer gains goes into ``to_dict`` (or, for a total, ``PathResult.to_dict``).
+planner's), with the world the route was made in; ``Route.public`` is the one JSON object of a
+route (``PathPublic``): the API's ``/plan``, ``/paths`` and ``/evaluations``, and the CLI's
+``--format json``, print it, and GeoJSON, GPX and RTZ read the same value. A key every route answer
+gains goes into ``public`` (or, for a total, ``PathResult.to_dict``, which ``public`` starts from).
 """
 
 from __future__ import annotations
@@ -114,10 +115,6 @@ class Route:
             assert self.start_lonlat is not None
             out["start_lonlat"] = np.round(self.start_lonlat, 6).tolist()
         return out
-
-    def to_dict(self) -> dict[str, Any]:
-        """A copy of ``public`` (callers may add keys)."""
-        return dict(self.public)
 
 
 def build_route(path: PathResult, world: World, planned: bool = False, strategy: str | None = None) -> Route:
