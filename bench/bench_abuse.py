@@ -13,14 +13,19 @@ For each backend, one `flowroute serve` (no embedded worker, no viewer) and, at 
 - the time-varying plan attacks (issue 18), ``TIME_VARYING``, on a field with a drifting vortex:
   each strategy at a fine step, ``replan`` with a 1 mm/s vessel, 1,000 ``timed`` starts (all to be
   refused at once), and a client that hangs up after 1 s on an allowed plan (its work must stop);
+- the body-scan and learner-size attacks (issue 18), ``BODY_SCANS`` and ``LEARNER_SIZES``: JSON
+  bodies of a string of escaped quotes that never closes (128 KB to the 2 MiB cap; the old depth
+  scan was quadratic: minutes each), the same disguised as MULTIPART/FORM-DATA, and learners too
+  large to fit (a 19 GB network, ``hidden: 1e308``, a Q-table times 256 time bins): all 422 at once;
 - a probe sending GET /healthz every 20 ms.
 Printed: /healthz p50/p99/max while the load ran, the server's RSS before and after, and whether
-it stayed up. Targets (issue 11): p99 <= 100 ms, server up, RSS growth <= 300 MB.
+it stayed up. Targets (issues 11, 18): p99 <= 100 ms, max <= 1 s, server up, RSS growth <= 300 MB.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tempfile
@@ -56,6 +61,33 @@ TIME_VARYING: list[tuple[str, dict[str, Any]]] = [
     ("hang up after 1 s", {"vessel": {"step_length": 2.0}, "starts": [[10, 20], [12, 80]], "hang_up": True}),
 ]
 """Plans on a drifting field that used to run for minutes and take 1.3-2.6 GB: refused (422) at once, or stopped when the client goes."""
+
+
+def _never_closing(size: int) -> bytes:
+    return b'{"name": "' + b'\\"' * ((size - 10) // 2)
+
+
+BODY_SCANS: list[tuple[str, str, str, bytes]] = [
+    *[(f"{kb} KB escaped quotes #{i}", "/v1/fields", "application/json", _never_closing(kb * 1024)) for i, kb in enumerate((128, 128, 512))],
+    ("2 MiB escaped quotes", "/v1/jobs", "application/json", _never_closing(2 * 1024 * 1024 - 64)),
+    ("128 KB as MULTIPART/FORM-DATA", "/v1/fields", "MULTIPART/FORM-DATA; boundary=x", _never_closing(128 * 1024)),
+]
+"""(name, path, content type, body): bodies that are slow to scan for a quadratic scanner; each a 422."""
+LEARNER_SIZES: list[tuple[str, dict[str, Any]]] = [
+    ("19 GB network", {"algorithm": "dqn", "hyperparameters": {"hidden": 20_000, "n_hidden": 12}}),
+    ("hidden 1e308", {"algorithm": "dqn", "hyperparameters": {"hidden": 1e308}}),
+    ("1e9 replay buffer", {"algorithm": "dueling_dqn", "hyperparameters": {"buffer_size": 10**9}}),
+    ("1e9 vessels", {"algorithm": "dqn", "hyperparameters": {"num_envs": 10**9}}),
+    ("500 x 500 x 256 Q-table", {"algorithm": "qlearning", "hyperparameters": {"grid_x": 500, "grid_y": 500, "time_bins": 256}}),
+]
+"""Learners that cannot fit: refused at submission (they used to get 202 and fail on the worker)."""
+
+
+def api_attack(base: str, path: str, content_type: str, body: bytes) -> str:
+    """One body-scan or learner-size request: its status and seconds."""
+    started = time.monotonic()
+    code = httpx.post(f"{base}{path}", content=body, headers={"content-type": content_type}, timeout=600).status_code
+    return f"{code} {time.monotonic() - started:.2f}s"
 
 
 def drifting_field(client: httpx.Client) -> str:
@@ -156,8 +188,11 @@ def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path, time_up
                 upload_codes = pool.map(upload, files)
                 attack_codes = pool.map(lambda attack: upload(*attack), attacks)
                 varying = [pool.submit(time_varying_attack, base, drifting, attack) for _, attack in TIME_VARYING]
+                jobs = [("/v1/jobs", "application/json", json.dumps({"field_id": field, "goal": [100, 50], **a}).encode()) for _, a in LEARNER_SIZES]
+                api = [pool.submit(api_attack, base, *attack) for attack in [a[1:] for a in BODY_SCANS] + jobs]
                 codes = list(plan_codes) + list(upload_codes) + list(attack_codes)
                 answers = {name: f.result() for (name, _), f in zip(TIME_VARYING, varying, strict=True)}
+                api_answers = {name: f.result() for name, f in zip([b[0] for b in BODY_SCANS] + [n for n, _ in LEARNER_SIZES], api, strict=True)}
             wall = time.monotonic() - started
             time.sleep(2.0)  # the abandoned plan's work stops within a fraction of a second: its log line says when
             log_lines = (tmp / f"{backend}.log").read_text().splitlines()
@@ -180,6 +215,7 @@ def measure(url: str, backend: str, plans: int, uploads: int, tmp: Path, time_up
             "rss_after": rss_after,
             "up": up,
             "time_varying": answers,
+            "api_attacks": api_answers,
         }
     finally:
         stop(proc)
@@ -204,11 +240,18 @@ def main() -> int:
             f"{r['backend']:<11} {r['wall_s']:7.1f} {','.join(map(str, r['codes'])):<12} {r['probes']:6d} {r['p50']:7.1f} {r['p99']:7.1f} "
             f"{r['max']:7.1f} {r['rss_before']:10.0f} {r['rss_after']:9.0f} {growth:7.0f}  {r['up']}"
         )
-        ok &= r["up"] and r["p99"] <= 100 and growth <= 300
+        ok &= r["up"] and r["p99"] <= 100 and r["max"] <= 1000 and growth <= 300
     for r in rows:
         print(f"{r['backend']} time-varying plans: " + "; ".join(f"{name}: {answer}" for name, answer in r["time_varying"].items()))
         ok &= all(a.startswith(("422", "gone", "stopped")) for a in r["time_varying"].values())
-    print("targets: p99 <= 100 ms, server up, RSS growth <= 300 MB, time-varying plans refused or stopped:", "met" if ok else "NOT met")
+    for r in rows:
+        print(f"{r['backend']} body scans and learner sizes: " + "; ".join(f"{name}: {answer}" for name, answer in r["api_attacks"].items()))
+        ok &= all(a.startswith("422") for a in r["api_attacks"].values())
+    print(
+        "targets: p99 <= 100 ms, max <= 1 s, server up, RSS growth <= 300 MB, time-varying plans refused or stopped, "
+        "body scans and learner sizes 422:",
+        "met" if ok else "NOT met",
+    )
     return 0 if ok else 1
 
 
