@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session, object_session
 
 from app.domain.algorithms.progress import smooth
 from app.domain.algorithms.timed import check_window
-from app.domain.algorithms.training import Algorithm, default_episodes
+from app.domain.algorithms.training import Algorithm, default_episodes, make_config
 from app.domain.errors import InvalidInput
 from app.domain.experiments import parse_departure
 from app.domain.fields.base import FlowField
@@ -52,7 +52,10 @@ def check_training(settings: Settings, algorithm: Algorithm, body: Problem) -> d
             raise InvalidInput(f"hyperparameters.{key}", "must be a finite number")
         if isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_HYPERPARAMETER:
             raise InvalidInput(f"hyperparameters.{key}", f"must be at most {MAX_HYPERPARAMETER:.0e} in size")
-    check_learner_size(settings, algorithm, body.hyperparameters)  # before any field work; again with the problem's grid once it is known
+    if algorithm.is_tabular:
+        make_config(algorithm, body.hyperparameters)  # its size needs the problem's default grid: checked once that is known
+    else:
+        check_learner_size(settings, algorithm, body.hyperparameters)  # a network's size is its own: refused before any field work
     return dict(body.hyperparameters)
 
 

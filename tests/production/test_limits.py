@@ -117,7 +117,9 @@ def test_obstacle_grid_episode_and_start_caps(client: httpx.Client, field_id: st
     assert loc == ["body", "starts"] and "at most 1000" in msg
     accepted = client.post("/v1/jobs", json={**job, "obstacles": [ring(32)], "hyperparameters": {"grid_x": 50, "grid_y": 50}})
     assert accepted.status_code == 202, accepted.text
-    defaulted = client.post("/v1/jobs", json={**job, "episodes": None, "hyperparameters": {"time_bins": 8}})
+    loc, msg = refusal(client.post("/v1/jobs", json={**job, "hyperparameters": {"grid_x": 20, "grid_y": 20, "time_bins": 8}}))
+    assert loc == ["body", "hyperparameters", "time_bins"] and "3200 states" in msg  # time bins multiply the Q-table (issue 18)
+    defaulted = client.post("/v1/jobs", json={**job, "episodes": None, "hyperparameters": {"grid_x": 10, "grid_y": 10, "time_bins": 8}})
     assert defaulted.status_code == 202 and defaulted.json()["episodes"] == 5000, defaulted.text  # the default (160,000) within the cap
 
 
