@@ -105,7 +105,7 @@ def check_learner_size(settings: Settings, algorithm: Algorithm, hyperparameters
             raise InvalidInput(
                 key,
                 f"grid_x * grid_y * time_bins is {config.grid_x} x {config.grid_y} x {config.time_bins} = {states} states; "
-                f"at most {settings.max_grid_cells} (FLOWROUTE_MAX_GRID_CELLS)",
+                f"at most {settings.max_grid_cells} (FLOWROUTE_MAX_GRID_CELLS); use fewer time_bins or a coarser grid_x / grid_y",
             )
     need = learner_bytes(config)
     if need <= settings.max_learner_bytes:
