@@ -1,7 +1,7 @@
 """Launch decisions (issue 17): the departure sweep's time, the through-water cap, native-grid effort, arrive-by.
 
-    nice python -m bench.bench_launch                  # 11 departures x 3 starts, every table (a few minutes on 2 cores)
-    python -m bench.bench_launch --departures 3        # a quick look
+    nice python bench/bench_launch.py                  # 11 departures x 3 starts, every table (a few minutes on 2 cores)
+    python bench/bench_launch.py --departures 3 --skip-glorys    # a quick look
 
 The field is a synthetic 30-day, 1/4-degree, 10 x 10 degree box written as a CMEMS file (daily
 uo/vo, the structure of ``subset()``; tests/unit/currents_files.py) with drifting eddies up to
@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -27,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: app and tests' file writers
 from app.domain.algorithms.departures import check_sweep, run_pool, run_sequential, sweep_answer
 from app.domain.algorithms.timed import TimedPlanner
 from app.domain.experiments import load_scenario
