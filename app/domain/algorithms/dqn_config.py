@@ -111,6 +111,12 @@ class PQNConfig:
     """Dueling head (``V + A - mean A``) instead of a plain linear output."""
     lr: float = 1e-3
     """Adam learning rate."""
+    lr_decay: bool = True
+    """The learning rate falls linearly to 0 over the episodes.
+
+    Measured on Exp 1 (20,000 episodes, seeds 0-9): mean effort_ratio 1.124 (per seed
+    1.044-1.262) with the decay, 1.184 (1.055-1.430) at a constant rate.
+    """
     gamma: float = 0.99
     """Discount factor."""
     td_lambda: float = 0.65

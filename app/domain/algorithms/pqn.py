@@ -180,6 +180,9 @@ def train_pqn(
             targets = lambda_returns(rew_buf, done_buf, next_buf, cfg.gamma, lam).reshape(-1)
             flat_obs, flat_act = obs_buf.reshape(batch, n_inputs), act_buf.reshape(-1)
             q_network.train()
+            if cfg.lr_decay:
+                for group in optimizer.param_groups:
+                    group["lr"] = cfg.lr * max(0.0, 1.0 - log.done / episodes)
             for _ in range(cfg.epochs):
                 order = torch.randperm(batch, generator=gen).to(dev)
                 for m in range(cfg.minibatches):
