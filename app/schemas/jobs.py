@@ -76,7 +76,7 @@ class JobPublic(BaseModel):
     goal: list[float] = Field(description="[x, y] m in the field's frame.")
     goal_lonlat: list[float] | None = Field(default=None, description="Geographic fields: the goal in [lon, lat] degrees.")
     obstacles: list[list[list[float]]]
-    vessel: dict[str, float]
+    vessel: dict[str, Any]
     goal_radius: float | None
     max_steps: int
     hyperparameters: dict[str, Any]
