@@ -13,7 +13,10 @@ import pytest
 import torch
 
 from app.domain.algorithms.checkpoint_state import read_checkpoint
+from app.domain.algorithms.training import Algorithm, train
 from app.domain.errors import InvalidInput
+from app.domain.experiments import load_scenario
+from app.domain.navigation.rewards import Reward
 
 EXP1 = str(Path(__file__).resolve().parents[2] / "scenarios" / "paper-exp1.json")
 
@@ -30,8 +33,8 @@ class _Payload:
         return os.system, (f"touch {self.marker}",)
 
 
-def _train(checkpoint: Path, out: Path) -> subprocess.CompletedProcess[str]:
-    args = ["train", EXP1, "--algorithm", "dqn", "--episodes", "4", "--checkpoint", str(checkpoint), "--out", str(out)]
+def _train(checkpoint: Path, out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    args = ["train", EXP1, "--algorithm", "dqn", "--episodes", "4", "--checkpoint", str(checkpoint), "--out", str(out), *extra]
     return subprocess.run([sys.executable, "-m", "app.cli", *args], capture_output=True, text=True, timeout=120)
 
 
@@ -70,3 +73,29 @@ def test_corrupt_foreign_and_incomplete_checkpoints_are_invalid_input(tmp_path: 
         read_checkpoint(good.getvalue(), ("done", "rng"))
     assert read_checkpoint(good.getvalue(), ("done",))["done"] == 3
     assert not marker.exists()
+
+
+def test_a_checkpoint_of_other_hyperparameters_is_a_one_line_error(tmp_path: Path) -> None:
+    """A checkpoint written by a 2 x 16 network, resumed with 2 x 8: exit 2 naming the network's
+    misfit, not torch's size-mismatch traceback."""
+
+    class Keep:
+        data: bytes | None = None
+
+        def load(self) -> bytes | None:
+            return None
+
+        def save(self, data: bytes) -> None:
+            self.data = data
+
+    kept = Keep()
+    world = load_scenario(Path(EXP1)).world
+    train(world, Algorithm.DQN, Reward.ENERGY, 4, hyperparameters={"hidden": 16, "checkpoint_every_s": 1e-9}, checkpoint=kept)
+    assert kept.data is not None
+    checkpoint = tmp_path / "run.ckpt"
+    checkpoint.write_bytes(kept.data)
+    run = _train(checkpoint, tmp_path / "b.npz", "--episodes", "8", "--hyperparameters", '{"hidden": 8}')
+    assert run.returncode == 2, run.stderr
+    line = run.stderr.strip().splitlines()[-1]
+    assert line.startswith("flowroute: error: checkpoint: its q_network does not fit"), run.stderr
+    assert "Traceback" not in run.stderr

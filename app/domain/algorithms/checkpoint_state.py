@@ -49,3 +49,13 @@ def read_checkpoint(data: bytes, required: Iterable[str]) -> dict[str, Any]:
         if name in state and not (isinstance(state[name], int) and state[name] >= 0):
             raise InvalidInput("checkpoint", f"its {name} is not a count")
     return state
+
+
+def restore(target: Any, state: Any, name: str) -> None:
+    """``target.load_state_dict(state)``, where a state of another shape (a checkpoint of a run with
+    other hyperparameters) is ``InvalidInput("checkpoint", ...)`` naming the part, not torch's traceback."""
+    try:
+        target.load_state_dict(state)
+    except (RuntimeError, ValueError, KeyError, TypeError, IndexError) as exc:
+        first = next((line.strip() for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+        raise InvalidInput("checkpoint", f"its {name} does not fit this run's hyperparameters ({first[:200]})") from None

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from app.domain.algorithms.checkpoint_state import read_checkpoint
+from app.domain.algorithms.checkpoint_state import read_checkpoint, restore
 from app.domain.algorithms.dqn_config import DQNConfig, auto_reward_scale
 from app.domain.algorithms.networks import QNetwork
 from app.domain.algorithms.policy import network_input
@@ -185,9 +185,9 @@ def train_dqn(
     log = EpisodeLog(episodes)
     env_seed = seed
     if saved is not None:
-        q_network.load_state_dict(state["q_network"])
-        target_network.load_state_dict(state["target_network"])
-        optimizer.load_state_dict(state["optimizer"])
+        restore(q_network, state["q_network"], "q_network")
+        restore(target_network, state["target_network"], "target_network")
+        restore(optimizer, state["optimizer"], "optimizer")
         buffer.load_state(state["buffer"])
         log.done = min(int(state["done"]), episodes)
         log.returns[: log.done] = state["returns"][: log.done]

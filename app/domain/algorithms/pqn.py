@@ -28,7 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from app.domain.algorithms.checkpoint_state import read_checkpoint
+from app.domain.algorithms.checkpoint_state import read_checkpoint, restore
 from app.domain.algorithms.dqn import CheckpointStore, SigtermFlag, network_clock, pick_device
 from app.domain.algorithms.dqn_config import PQNConfig, auto_reward_scale
 from app.domain.algorithms.networks import QNetwork
@@ -104,8 +104,8 @@ def train_pqn(
     env_seed = seed
     resumes = 0
     if saved is not None:
-        q_network.load_state_dict(state["q_network"])
-        optimizer.load_state_dict(state["optimizer"])
+        restore(q_network, state["q_network"], "q_network")
+        restore(optimizer, state["optimizer"], "optimizer")
         log.done = min(int(state["done"]), episodes)
         for name in ("returns", "reached", "steps"):
             getattr(log, name)[: log.done] = state[name][: log.done]
