@@ -7,10 +7,13 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+import sqlalchemy as sa
 from sqlalchemy import Engine, select
+from sqlalchemy.orm import Session
 
 from app.services.sources import NetcdfSource, geo_frame
 from app.storage.blobs import put_blob
@@ -31,6 +34,19 @@ def old_xy(lonlat: list[tuple[float, float]] | tuple[float, float], lon0: float,
     p = np.asarray(lonlat, dtype=np.float64).reshape(-1, 2)
     m = np.deg2rad(1.0) * OLD_R
     return np.column_stack([(p[:, 0] - lon0) * m * np.cos(np.deg2rad(lat0)), (p[:, 1] - lat0) * m]).tolist()
+
+
+def add_job_at_0003(session: Session, **values: Any) -> None:
+    """A job row as revision 0003's table holds it (reflected from the database: today's model has
+    columns later revisions add); the columns not given take the model's own defaults."""
+    table = sa.Table("jobs", sa.MetaData(), autoload_with=session.connection())
+    model = JobRecord.__table__.c
+    row = dict(values)
+    for column in table.columns:
+        default = model[column.name].default if column.name in model else None
+        if column.name not in row and default is not None:
+            row[column.name] = default.arg(None) if callable(default.arg) else default.arg  # type: ignore[attr-defined]
+    session.execute(table.insert().values(row))
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
@@ -66,10 +82,9 @@ def test_old_frame_rows_are_moved_to_the_conformal_frame_and_learned_jobs_retrai
         common = {"field_id": "f", "algorithm": "qlearning", "reward": "energy", "episodes": 100, "seed": 0, "vessel": {"speed": 1.0, "step_length": 5000.0},
                   "hyperparameters": {}, "max_steps": 200, "goal": old_xy(GOAL, lon0, lat0)[0], "obstacles": [old_xy(ISLAND, lon0, lat0)]}  # fmt: skip
         policy, curve = put_blob(session, "policy", b"old policy"), put_blob(session, "curve", b"old curve")
-        session.add(JobRecord(id="learned", status="succeeded", attempts=1, episodes_done=100, env_steps=5000, goal_rate=1.0,
-                              policy_blob_id=policy, curve_blob_id=curve, **common))  # fmt: skip
-        session.add(JobRecord(id="failed", status="failed", attempts=3, error="boom", **common))
-        session.flush()
+        add_job_at_0003(session, id="learned", status="succeeded", attempts=1, episodes_done=100, env_steps=5000, goal_rate=1.0,
+                        policy_blob_id=policy, curve_blob_id=curve, **common)  # fmt: skip
+        add_job_at_0003(session, id="failed", status="failed", attempts=3, error="boom", **common)
         session.add(Blob(id=checkpoint_blob_id("learned"), kind="checkpoint", content_type="application/octet-stream", size=3, data=b"old"))
 
     upgrade(engine)
