@@ -20,14 +20,17 @@ from app.domain.navigation import kernels as k
 from app.domain.navigation.rewards import Reward
 from app.domain.navigation.world import World
 
+CHUNK_EPISODES = 500
+"""Episodes per compiled call at most: the progress reports of short episodes stay as frequent as they were."""
 CHUNK_STEPS = 100_000
 """Vessel steps one compiled call may take (episodes x ``max_steps``) between two progress reports (where
 progress is written and a cancel heard): 500 episodes of ``max_steps`` 20,000 were 10M steps, tens of seconds."""
 
 
 def chunk_episodes(max_steps: int) -> int:
-    """Episodes per compiled call: 500 at the default 200 steps, fewer for longer episodes (same results)."""
-    return max(1, CHUNK_STEPS // max(1, max_steps))
+    """Episodes per compiled call: 500 at the default 200 steps and for shorter episodes (as always), fewer
+    for longer ones (same results)."""
+    return max(1, min(CHUNK_EPISODES, CHUNK_STEPS // max(1, max_steps)))
 
 
 @dataclass(frozen=True)
