@@ -338,18 +338,7 @@ class TimedPlanner:
             return PathResult(s, True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0, departure=t0, geographic=geographic)
         b = w.bounds
         deadline = math.inf if arrive_by is None else float(arrive_by)
-        chain, effort, arrival, expanded, stored, status, legs = self._search(s, t0, cancel, deadline, False)
-        self.last_expanded = int(expanded)
-        self.last_stored = int(stored)
-        if status == SEARCH_CANCELLED:
-            raise Cancelled("the route search was cancelled")
-        if status == SEARCH_FULL:
-            raise InvalidInput(
-                "vessel.step_length",
-                f"the time-dependent search stopped at its bound of {self.config.max_labels} labels "
-                f"({self.config.max_labels * LABEL_BYTES / 1e6:.0f} MB) on a {self.nx} x {self.ny} lattice; "
-                "use a longer step (a coarser lattice) or strategy static",
-            )
+        chain, effort, arrival, legs = self._search(s, t0, cancel, deadline, False)
         if len(chain) == 0:
             reason = self._no_route_reason(s, t0, cancel, arrive_by)
             extra: dict[str, Any] = {} if reason is None else {"reason": reason}
@@ -380,6 +369,8 @@ class TimedPlanner:
         )
 
     def _search(self, s: tuple[float, float], t0: float, cancel: CancelFlag | None, deadline: float, by_time: bool) -> tuple[Any, ...]:
+        """(chain, effort, arrival, legs) of one search; a cancelled search raises ``Cancelled``, a full
+        label store ``InvalidInput`` naming the step (the counts stay in ``last_expanded`` / ``last_stored``)."""
         w = self.world
         b = w.bounds
         tol = self.config.time_tolerance * self.cell / w.vessel.speed
@@ -399,7 +390,7 @@ class TimedPlanner:
                 f"({self.config.max_labels * LABEL_BYTES / 1e6:.0f} MB) on a {self.nx} x {self.ny} lattice; "
                 "use a longer step (a coarser lattice) or strategy static",
             )
-        return chain, effort, arrival, expanded, stored, status, legs
+        return chain, effort, arrival, legs
 
     def earliest_arrival(self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> float | None:
         """The earliest time (s) a route from ``start`` leaving at ``departure`` can reach the goal within the
