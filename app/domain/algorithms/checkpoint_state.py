@@ -59,3 +59,15 @@ def restore(target: Any, state: Any, name: str) -> None:
     except (RuntimeError, ValueError, KeyError, TypeError, IndexError) as exc:
         first = next((line.strip() for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
         raise InvalidInput("checkpoint", f"its {name} does not fit this run's hyperparameters ({first[:200]})") from None
+
+
+RESUME_SEED_STRIDE = 1_000_003
+"""A resumed run's environments draw from ``seed + stride * resumes``: fresh starts, still reproducible."""
+
+
+def resume_generators(state: dict[str, Any], rng: np.random.Generator, generator: torch.Generator, seed: int) -> tuple[int, int]:
+    """Put a checkpoint's generator states back; (resumes, env_seed) of the resumed run."""
+    rng.bit_generator.state = state["rng"]
+    generator.set_state(state["generator"])
+    resumes = int(state["resumes"]) + 1
+    return resumes, seed + RESUME_SEED_STRIDE * resumes

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from app.domain.algorithms.checkpoint_state import read_checkpoint, restore
+from app.domain.algorithms.checkpoint_state import read_checkpoint, restore, resume_generators
 from app.domain.algorithms.dqn_config import DQNConfig, auto_reward_scale
 from app.domain.algorithms.networks import QNetwork
 from app.domain.algorithms.policy import network_input
@@ -183,21 +183,14 @@ def train_dqn(
     target_params: list[torch.Tensor] = list(target_network.parameters())
     buffer = ReplayBuffer(cfg.buffer_size, dev, n_inputs)
     log = EpisodeLog(episodes)
-    env_seed = seed
+    resumes, env_seed = 0, seed
     if saved is not None:
         restore(q_network, state["q_network"], "q_network")
         restore(target_network, state["target_network"], "target_network")
         restore(optimizer, state["optimizer"], "optimizer")
         buffer.load_state(state["buffer"])
-        log.done = min(int(state["done"]), episodes)
-        log.returns[: log.done] = state["returns"][: log.done]
-        log.reached[: log.done] = state["reached"][: log.done]
-        log.steps[: log.done] = state["steps"][: log.done]
-        log.measure_from_here()
-        rng.bit_generator.state = state["rng"]
-        gen.set_state(state["generator"])
-        env_seed = seed + 1_000_003 * int(state["resumes"] + 1)  # fresh starts, still reproducible
-    resumes = 0 if saved is None else int(state["resumes"]) + 1
+        log.resume(state)
+        resumes, env_seed = resume_generators(state, rng, gen, seed)
 
     def save_checkpoint() -> None:
         assert checkpoint is not None

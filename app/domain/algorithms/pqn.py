@@ -28,7 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from app.domain.algorithms.checkpoint_state import read_checkpoint, restore
+from app.domain.algorithms.checkpoint_state import read_checkpoint, restore, resume_generators
 from app.domain.algorithms.dqn import CheckpointStore, SigtermFlag, network_clock, pick_device
 from app.domain.algorithms.dqn_config import PQNConfig, auto_reward_scale
 from app.domain.algorithms.networks import QNetwork
@@ -101,19 +101,12 @@ def train_pqn(
     params = list(q_network.parameters())
     reward_scale = cfg.reward_scale if cfg.reward_scale is not None else auto_reward_scale(world, reward)
     log = EpisodeLog(episodes)
-    env_seed = seed
-    resumes = 0
+    resumes, env_seed = 0, seed
     if saved is not None:
         restore(q_network, state["q_network"], "q_network")
         restore(optimizer, state["optimizer"], "optimizer")
-        log.done = min(int(state["done"]), episodes)
-        for name in ("returns", "reached", "steps"):
-            getattr(log, name)[: log.done] = state[name][: log.done]
-        log.measure_from_here()
-        rng.bit_generator.state = state["rng"]
-        gen.set_state(state["generator"])
-        resumes = int(state["resumes"]) + 1
-        env_seed = seed + 1_000_003 * resumes  # fresh starts, still reproducible
+        log.resume(state)
+        resumes, env_seed = resume_generators(state, rng, gen, seed)
 
     def save_checkpoint() -> None:
         assert checkpoint is not None

@@ -73,6 +73,14 @@ class EpisodeLog:
         self.steps = np.zeros(self.episodes, dtype=np.int64)
         self.marks = deque()
 
+    def resume(self, state: dict[str, Any]) -> None:
+        """Take a checkpoint's finished episodes (``done``, ``returns``, ``reached``, ``steps``) and measure
+        speed from now on."""
+        self.done = min(int(state["done"]), self.episodes)
+        for name in ("returns", "reached", "steps"):
+            getattr(self, name)[: self.done] = state[name][: self.done]
+        self.measure_from_here()
+
     def measure_from_here(self) -> None:
         """Measure speed from now on: a resumed run's restored episodes took none of this run's time."""
         self.marks = deque([(time.perf_counter(), self.done, self.env_steps)])
