@@ -3,11 +3,28 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from app.domain.errors import InvalidInput
 from app.domain.navigation.rewards import Reward
 from app.domain.navigation.world import World
 
+
+def check_positive(config: Any, names: tuple[str, ...]) -> None:
+    """Each of ``names`` must be positive (422 naming the first that is not)."""
+    for name in names:
+        if not getattr(config, name) > 0:
+            raise InvalidInput(f"hyperparameters.{name}", "must be positive")
+
+
+def check_run_keys(config: Any) -> None:
+    """The keys every network learner's run has: ``reward_scale``, ``threads``, ``checkpoint_every_s``."""
+    if config.reward_scale is not None and not config.reward_scale > 0:
+        raise InvalidInput("hyperparameters.reward_scale", "must be positive (or null for automatic)")
+    if config.threads < 0:
+        raise InvalidInput("hyperparameters.threads", "must be 0 (torch's default) or a positive count")
+    if not config.checkpoint_every_s > 0:
+        raise InvalidInput("hyperparameters.checkpoint_every_s", "must be positive")
 
 @dataclass(frozen=True)
 class DQNConfig:
@@ -58,19 +75,12 @@ class DQNConfig:
 
     def __post_init__(self) -> None:
         positive = ("hidden", "n_hidden", "lr", "batch_size", "buffer_size", "tau", "target_every", "num_envs", "updates_per_step")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise InvalidInput(f"hyperparameters.{name}", "must be positive")
+        check_positive(self, positive)
         if not (0 < self.gamma <= 1):
             raise InvalidInput("hyperparameters.gamma", "must be in (0, 1]")
         if not (0 <= self.epsilon <= 1):
             raise InvalidInput("hyperparameters.epsilon", "must be in [0, 1]")
-        if self.reward_scale is not None and not self.reward_scale > 0:
-            raise InvalidInput("hyperparameters.reward_scale", "must be positive (or null for automatic)")
-        if self.threads < 0:
-            raise InvalidInput("hyperparameters.threads", "must be 0 (torch's default) or a positive count")
-        if not self.checkpoint_every_s > 0:
-            raise InvalidInput("hyperparameters.checkpoint_every_s", "must be positive")
+        check_run_keys(self)
         if self.tau > 1:
             raise InvalidInput("hyperparameters.tau", "must be at most 1")
 
@@ -164,9 +174,7 @@ class PQNConfig:
 
     def __post_init__(self) -> None:
         positive = ("hidden", "n_hidden", "lr", "num_envs", "rollout_steps", "epochs", "minibatches")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise InvalidInput(f"hyperparameters.{name}", "must be positive")
+        check_positive(self, positive)
         if self.minibatches > self.num_envs * self.rollout_steps:
             raise InvalidInput("hyperparameters.minibatches", "must be at most num_envs * rollout_steps")
         if not (0 < self.gamma <= 1):
@@ -174,12 +182,7 @@ class PQNConfig:
         for name in ("td_lambda", "epsilon_start", "epsilon_end", "epsilon_decay"):
             if not (0 <= getattr(self, name) <= 1):
                 raise InvalidInput(f"hyperparameters.{name}", "must be in [0, 1]")
-        if self.reward_scale is not None and not self.reward_scale > 0:
-            raise InvalidInput("hyperparameters.reward_scale", "must be positive (or null for automatic)")
-        if self.threads < 0:
-            raise InvalidInput("hyperparameters.threads", "must be 0 (torch's default) or a positive count")
-        if not self.checkpoint_every_s > 0:
-            raise InvalidInput("hyperparameters.checkpoint_every_s", "must be positive")
+        check_run_keys(self)
         if not self.grad_clip > 0:
             raise InvalidInput("hyperparameters.grad_clip", "must be positive")
 
