@@ -22,7 +22,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from app.cli import main as cli
-from tests.unit.test_native_effort import BOX, DEPARTURE, GLORYS, GOAL, START, native_effort
+from tests.unit.test_native_effort import GLORYS, START, native_effort, scenario
 
 STARTS = [START, [-45.5, -27.6], [-46.5, -26.0]]
 
@@ -32,16 +32,8 @@ def native_effort_rows(speeds: tuple[float, ...] = (0.5, 2.0), starts: list[list
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for speed in speeds:
-            scenario = {
-                "name": "native-effort",
-                "field": {"netcdf": str(GLORYS), "bbox": BOX, "time": ["2016-09-14T12:00:00Z", "2016-09-16T12:00:00Z"]},
-                "departure": DEPARTURE,
-                "vessel": {"speed": speed},
-                "goal_lonlat": GOAL,
-                "starts_lonlat": starts,
-            }
             path = Path(tmp) / f"native-{speed}.json"
-            path.write_text(json.dumps(scenario))
+            path.write_text(json.dumps(scenario(speed, starts)))
             out = io.StringIO()
             with contextlib.redirect_stdout(out):
                 if cli(["plan", str(path), "--strategy", "timed", "--json"]) != 0:

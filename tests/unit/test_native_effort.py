@@ -62,17 +62,21 @@ def native_effort(route: dict[str, Any], speed: float, path: Path = GLORYS) -> t
     return float(np.sum(thrust2.mean(axis=1) * dt)), float(clock[-1])
 
 
-def timed_route(tmp_path: Path, speed: float, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
-    scenario = {
+def scenario(speed: float, starts: list[list[float]]) -> dict[str, Any]:
+    """The GLORYS box's scenario at ``speed`` from ``starts`` (lon/lat): the test's and bench/native_effort.py's."""
+    return {
         "name": "native-effort",
         "field": {"netcdf": str(GLORYS), "bbox": BOX, "time": ["2016-09-14T12:00:00Z", "2016-09-16T12:00:00Z"]},
         "departure": DEPARTURE,
         "vessel": {"speed": speed},
         "goal_lonlat": GOAL,
-        "starts_lonlat": [START],
+        "starts_lonlat": starts,
     }
+
+
+def timed_route(tmp_path: Path, speed: float, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
     path = tmp_path / f"native-{speed}.json"
-    path.write_text(json.dumps(scenario))
+    path.write_text(json.dumps(scenario(speed, [START])))
     capsys.readouterr()
     assert main(["plan", str(path), "--strategy", "timed", "--json"]) == 0
     (route,) = json.loads(capsys.readouterr().out)
