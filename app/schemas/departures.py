@@ -6,25 +6,16 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from app.schemas.common import FiniteFloat, Integer, LonLat, Obstacles, Point, PositiveFloat, Strict, VesselIn
+from app.schemas.common import FiniteFloat
+from app.schemas.fields import RouteProblem
 from app.schemas.paths import UNITS
 
 TIME_DOC = "ISO-8601 on a geographic field, seconds on a metric one"
 
 
-class DeparturesRequest(Strict):
+class DeparturesRequest(RouteProblem):
     """The navigation problem of ``/plan`` (goal, obstacles, vessel, starts) and the departures to try."""
 
-    goal: Point | None = Field(default=None, description="[x, y] m; or goal_lonlat on a geographic field.")
-    goal_lonlat: LonLat | None = Field(default=None, description="[lon, lat] degrees, instead of goal (geographic fields).")
-    obstacles: Obstacles = Field(default_factory=list)
-    vessel: VesselIn | None = None
-    starts: list[Point] | None = Field(default=None, min_length=1, description="[[x, y], ...] m; or starts_lonlat.")
-    starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
-    goal_radius: PositiveFloat | None = None
-    max_steps: Integer | None = Field(
-        default=None, ge=1, le=100_000, description="Default: 200, or from the data's resolution on gridded fields."
-    )
     window: tuple[str | FiniteFloat, str | FiniteFloat] = Field(
         description=f"[start, end]: the first and the last departure ({TIME_DOC}); inside the field's data span."
     )

@@ -106,7 +106,9 @@ class GridOut(BaseModel):
     v_fm: float
 
 
-class PlanRequest(Strict):
+class RouteProblem(Strict):
+    """The navigation problem a planner request states: goal, obstacles, vessel, starts (``/plan``, ``/departures``)."""
+
     goal: Point | None = Field(default=None, description="[x, y] m; or goal_lonlat on a geographic field.")
     goal_lonlat: LonLat | None = Field(default=None, description="[lon, lat] degrees, instead of goal (geographic fields).")
     obstacles: Obstacles = Field(default_factory=list)
@@ -115,6 +117,9 @@ class PlanRequest(Strict):
     starts_lonlat: list[LonLat] | None = Field(default=None, min_length=1, description="[[lon, lat], ...] degrees, instead of starts.")
     goal_radius: PositiveFloat | None = None
     max_steps: Integer | None = Field(default=None, ge=1, le=100_000, description="Default: 200, or from the data's resolution on gridded fields.")
+
+
+class PlanRequest(RouteProblem):
     departure: str | FiniteFloat | None = Field(
         default=None, description="ISO-8601 time on a geographic field, seconds on a metric one; default: the field's first time."
     )
