@@ -29,8 +29,9 @@ def _arrive_by(scenario: Any, text: str | None) -> float | None:
     if text is None:
         return None
     from app.domain.experiments import parse_departure
+    from app.domain.fields.base import is_geographic_flow
 
-    is_geo = getattr(scenario.flow, "geo", None) is not None
+    is_geo = is_geographic_flow(scenario.flow)
     try:
         return parse_departure(text if is_geo else float(text), scenario.flow, "arrive_by", in_data=False)
     except ValueError:

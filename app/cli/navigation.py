@@ -178,8 +178,9 @@ def _check_policy(policy: AnyPolicy, scenario: Scenario) -> None:
 def _time_arg(scenario: Scenario, text: str, field: str, in_data: bool = True) -> float:
     """A time argument: ISO on geographic fields, seconds on metric ones (``in_data``: within the data's span)."""
     from app.domain.experiments import parse_departure
+    from app.domain.fields.base import is_geographic_flow
 
-    is_geo = getattr(scenario.flow, "geo", None) is not None
+    is_geo = is_geographic_flow(scenario.flow)
     try:
         return parse_departure(text if is_geo else float(text), scenario.flow, field, in_data)
     except ValueError:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from app.domain.errors import InvalidInput
-from app.domain.fields.base import FlowField
+from app.domain.fields.base import FlowField, is_geographic_flow
 from app.domain.navigation.paths import format_time
 
 ANALYTIC_SPAN_S = 100 * 365.25 * 86400.0
@@ -34,10 +34,6 @@ def data_span(flow: FlowField) -> tuple[float, float]:
         return float(times[0]), float(times[-1])
     centre = 0.0 if times is None or len(times) == 0 else float(times[0])
     return centre - ANALYTIC_SPAN_S, centre + ANALYTIC_SPAN_S
-
-
-def is_geographic_flow(flow: FlowField) -> bool:
-    return getattr(flow, "geo", None) is not None
 
 
 def span_text(flow: FlowField) -> str:

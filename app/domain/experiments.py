@@ -14,7 +14,7 @@ from scipy import stats
 
 from app.domain.data_span import check_in_data
 from app.domain.errors import InvalidInput
-from app.domain.fields.base import Bounds, FloatArray, FlowField
+from app.domain.fields.base import Bounds, FloatArray, FlowField, is_geographic_flow
 from app.domain.fields.lamb import LambField, Vortex
 from app.domain.geo import resolve_geographic_keys
 from app.domain.navigation.defaults import ProblemDefaults, problem_defaults
@@ -61,7 +61,7 @@ def _point(value: Any, field: str) -> tuple[float, float]:
 def parse_departure(value: Any, flow: FlowField, field: str = "departure", in_data: bool = True) -> float:
     """A departure: an ISO time on geographic fields (-> UNIX s), seconds on metric ones; with ``in_data``
     refused outside the data's span (``data_span``: what an answer may stand on)."""
-    if getattr(flow, "geo", None) is not None:
+    if is_geographic_flow(flow):
         if not isinstance(value, str):
             raise InvalidInput(field, "must be an ISO-8601 time on a geographic field, e.g. 2024-01-02T00:00:00Z")
         from app.domain.fields.netcdf import parse_time, unix_seconds

@@ -80,6 +80,11 @@ class FlowField(Protocol):
     def velocity(self, points: FloatArray, t: float = ...) -> FloatArray: ...
 
 
+def is_geographic_flow(field: FlowField) -> bool:
+    """Whether ``field`` is geographic data (lon/lat through its ``geo`` frame), not a metric field."""
+    return getattr(field, "geo", None) is not None
+
+
 def start_time(field: FlowField) -> float:
     """The field's first time: the default departure."""
     times = field.times

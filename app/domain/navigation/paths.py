@@ -9,7 +9,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from app.domain.fields.base import FloatArray
+from app.domain.fields.base import FloatArray, is_geographic_flow
 from app.domain.navigation.environment import VectorEnv
 from app.domain.navigation.rewards import Reward
 from app.domain.navigation.world import World
@@ -146,7 +146,7 @@ def stepwise_trace(world: World, policy: Policy, starts: FloatArray, departure: 
 
 
 def is_geographic(world: World) -> bool:
-    return getattr(world.flow, "geo", None) is not None
+    return is_geographic_flow(world.flow)
 
 
 def rollout(world: World, policy: Policy, starts: FloatArray, departure: float | None = None) -> list[PathResult]:

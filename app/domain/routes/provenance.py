@@ -11,7 +11,7 @@ from typing import Any
 
 from app import __version__
 from app.domain.data_span import has_time_axis
-from app.domain.fields.base import FlowField
+from app.domain.fields.base import FlowField, is_geographic_flow
 from app.domain.fields.lamb import LambField
 from app.domain.navigation.paths import format_time
 
@@ -49,7 +49,7 @@ def data_time_span(flow: FlowField) -> dict[str, Any] | None:
     times = flow.times
     if isinstance(flow, LambField) or times is None or len(times) == 0:
         return None
-    geographic = getattr(flow, "geo", None) is not None
+    geographic = is_geographic_flow(flow)
     first, last = float(times[0]), float(times[-1])
     return {
         "start": format_time(first, geographic),
