@@ -56,8 +56,10 @@ def test_a_set_cancel_flag_stops_a_search_within_a_fraction_of_a_second() -> Non
 
 
 def live_planners() -> int:
+    """Planners alive in this process. ``type(o)``, not ``isinstance``: isinstance asks a weak proxy for its
+    referent's class, and a dead proxy among the process's objects raises ReferenceError (seen in CI)."""
     gc.collect()
-    return sum(isinstance(o, Planner) for o in gc.get_objects())
+    return sum(issubclass(type(o), Planner) for o in gc.get_objects())
 
 
 def test_replan_moves_every_start_in_step_and_keeps_no_planner() -> None:
