@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from app.domain.data_span import check_in_data
 from app.domain.errors import InvalidInput
@@ -240,6 +239,8 @@ def mean_ci95(values: Any) -> tuple[float, float, float, float]:
     n = v.size
     mean = float(v.mean())
     std = float(v.std(ddof=1)) if n > 1 else 0.0
+    from scipy import stats  # here, not at the top: scipy.stats costs every CLI process ~2 s of import
+
     half = float(stats.t.ppf(0.975, n - 1) * std / math.sqrt(n)) if n > 1 else 0.0
     return mean, std, mean - half, mean + half
 
