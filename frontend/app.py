@@ -1,7 +1,7 @@
 """The FlowRoute map viewer: a viser server that draws what the HTTP API knows.
 
 Three parts, one job each: ``frontend.state`` (the data, read through ``FlowRouteClient``),
-``frontend.scene`` (the viser nodes, built by ``frontend.geometry``) and ``frontend.gui`` (the
+``frontend.scene`` (the viser nodes, built by ``frontend.meshes``) and ``frontend.gui`` (the
 panel). ``Viewer`` wires them: GUI callbacks and a background poller change the state and redraw.
 
 The scene and GUI are shared by all browser tabs (one viewer, one picture); only the camera is
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
-from frontend import geometry as geo
+from frontend import mapframe, meshes, tables
 from frontend.client import ApiError, FlowRouteClient
 from frontend.departures import DeparturesPanel
 from frontend.gui import Gui
@@ -98,9 +98,9 @@ class Viewer:
         self._show_time_axis()
         with self.server.atomic():  # the browser never shows the half-cleared scene
             self.scene.draw_field(self.state, int(self.gui.density.value))
-        self.gui.colorbar.content = geo.colorbar_html(float(field["v_fm"]))
+        self.gui.colorbar.content = tables.colorbar_html(float(field["v_fm"]))
         self.scene.reset_cameras(self.state.frame)
-        nx, ny = geo.grid_request_shape(field["bounds"])
+        nx, ny = mapframe.grid_request_shape(field["bounds"])
         self.gui.status(f"Field **{field['name'] or field['source']}**, V_fm = {field['v_fm']:.3g} m/s, grid {nx} x {ny}.")
         self._show_routes()
         fetched = self.state.fetch_jobs()
@@ -213,7 +213,7 @@ class Viewer:
     def _respace_arrows(self) -> None:
         if not self.gui.follow_zoom.value or not self.scene.arrow_spacing:
             frame = self.state.frame
-            self.scene.arrow_spacing = geo.arrow_spacing(max(frame.width, frame.height), int(self.gui.density.value))
+            self.scene.arrow_spacing = meshes.arrow_spacing(max(frame.width, frame.height), int(self.gui.density.value))
         self.scene.draw_arrows(self.state)
 
     def _on_camera(self, camera: viser.CameraHandle) -> None:
@@ -222,8 +222,8 @@ class Viewer:
             return
         frame = self.state.frame
         eye = np.asarray(camera.position) - np.asarray(camera.look_at)
-        span_m = geo.visible_span(float(np.linalg.norm(eye)), float(camera.fov), float(camera.aspect)) * frame.scale
-        spacing = geo.arrow_spacing(min(span_m, max(frame.width, frame.height)), int(self.gui.density.value))
+        span_m = mapframe.visible_span(float(np.linalg.norm(eye)), float(camera.fov), float(camera.aspect)) * frame.scale
+        spacing = meshes.arrow_spacing(min(span_m, max(frame.width, frame.height)), int(self.gui.density.value))
         current = self.scene.arrow_spacing
         if current and abs(math.log(spacing / current)) < math.log(1.3):
             return

@@ -12,7 +12,7 @@ from typing import Any
 
 import httpx
 
-from frontend.geometry import FieldGrid
+from frontend.mapframe import FieldGrid
 
 JSON = dict[str, Any]
 

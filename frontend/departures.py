@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import viser
 
-from frontend import geometry as geo
+from frontend import meshes
 from frontend import timeline as tl
 from frontend.client import ApiError
 
@@ -180,7 +180,7 @@ class DeparturesPanel:
         state = viewer.state
         self.clear_route()
         if len(entry["points"]) > 1:
-            segs = geo.route_segments(state.frame.to_scene(entry["points"]), z=viewer.scene.z(0.2))
+            segs = meshes.route_segments(state.frame.to_scene(entry["points"]), z=viewer.scene.z(0.2))
             self._route = viewer.server.scene.add_line_segments(
                 "/departures/route", segs, DEPARTURE_RGB, thickness=5.0, thickness_units="screen"
             )

@@ -11,7 +11,7 @@ from typing import Any
 
 import viser
 
-from frontend import geometry as geo
+from frontend import tables
 from frontend.scene import LAYERS
 from frontend.state import Chart
 from frontend.timeline import TimeAxis
@@ -50,7 +50,7 @@ class Gui:
             gui.add_markdown("Click on the map to add a start; every selected job and the planner route from it.")
             self.clear_btn = gui.add_button("Clear starts")
             self.legend = gui.add_html("")
-            self.table = gui.add_html(geo.route_table_html([]))
+            self.table = gui.add_html(tables.route_table_html([]))
         self.training_folder = gui.add_folder("Training")
         with self.training_folder:
             self.progress_md = gui.add_markdown("")
@@ -110,9 +110,9 @@ class Gui:
             )
         self.time_slider.on_update(lambda _: on_change())
 
-    def show_routes(self, rows: Sequence[geo.RouteRow], legend: Sequence[tuple[str, tuple[int, int, int]]], geographic: bool) -> None:
-        self.table.content = geo.route_table_html(rows, "start (lon, lat)" if geographic else "start")
-        self.legend.content = geo.legend_html(legend) if legend else ""
+    def show_routes(self, rows: Sequence[tables.RouteRow], legend: Sequence[tuple[str, tuple[int, int, int]]], geographic: bool) -> None:
+        self.table.content = tables.route_table_html(rows, "start (lon, lat)" if geographic else "start")
+        self.legend.content = tables.legend_html(legend) if legend else ""
 
     def show_chart(self, chart: Chart | None) -> None:
         """The learning curves (uPlot), replaced as a whole."""

@@ -6,8 +6,8 @@
     /paths/{job_id}   the routes of one job                   /planner/routes the planner's reference routes
     /vessels/...      each route's vessel at the shown time (fields with several times)
 
-A layer toggle is one ``visible`` assignment per node of its prefixes. The geometry comes from
-the pure builders of ``frontend.geometry``; nothing here talks to the API.
+A layer toggle is one ``visible`` assignment per node of its prefixes. The arrays come from
+the pure builders of ``frontend.meshes`` and ``frontend.colors``; nothing here talks to the API.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 import viser
 
-from frontend import geometry as geo
+from frontend import colors, formats, mapframe, meshes
 from frontend.state import ViewerState
 
-EXTRUDE = 0.04 * geo.SCENE_SPAN
+EXTRUDE = 0.04 * mapframe.SCENE_SPAN
 """Height of obstacles and land in the 3-D view, scene units."""
 ROUTE_LIFT = 0.12
 """Routes, markers: this far above the map (2-D) or above the extruded land and islands (3-D), scene units."""
@@ -82,7 +82,7 @@ class Scene:
         self.drop("/")
         self.draw_speed(state)
         self.draw_land(state)
-        self.arrow_spacing = geo.arrow_spacing(max(state.frame.width, state.frame.height), arrows_across)
+        self.arrow_spacing = meshes.arrow_spacing(max(state.frame.width, state.frame.height), arrows_across)
         self.draw_arrows(state)
         self.draw_labels(state)
 
@@ -93,7 +93,7 @@ class Scene:
         self._put(
             "/field/speed",
             self.server.scene.add_image,
-            geo.speed_image(state.grid),
+            colors.speed_image(state.grid),
             render_width=w,
             render_height=h,
             format="png",
@@ -104,28 +104,28 @@ class Scene:
         assert state.grid is not None
         height = EXTRUDE if self.is_3d else 0.0
         self.drop("/field/land")
-        verts, faces = geo.land_mesh(state.grid, state.frame, height)
+        verts, faces = meshes.land_mesh(state.grid, state.frame, height)
         if len(faces):
-            self._put("/field/land", self.server.scene.add_mesh_simple, verts, faces, color=geo.LAND_RGB, flat_shading=True, side="double")
+            self._put("/field/land", self.server.scene.add_mesh_simple, verts, faces, color=colors.LAND_RGB, flat_shading=True, side="double")
         self.draw_obstacles(state)
 
     def draw_obstacles(self, state: ViewerState) -> None:
         self.drop("/obstacles")
-        verts, faces = geo.obstacles_mesh(state.obstacles(), state.frame, EXTRUDE if self.is_3d else 0.0)
+        verts, faces = meshes.obstacles_mesh(state.obstacles(), state.frame, EXTRUDE if self.is_3d else 0.0)
         if len(faces):
-            self._put("/obstacles/mesh", self.server.scene.add_mesh_simple, verts, faces, color=geo.OBSTACLE_RGB, flat_shading=True, side="double")
+            self._put("/obstacles/mesh", self.server.scene.add_mesh_simple, verts, faces, color=colors.OBSTACLE_RGB, flat_shading=True, side="double")
 
     def draw_arrows(self, state: ViewerState) -> None:
         if state.grid is None:
             return
-        segments, colors = geo.arrow_segments(state.grid, state.frame, self.arrow_spacing)
-        self._put("/field/arrows", self.server.scene.add_line_segments, segments, colors, thickness=1.5, thickness_units="screen")
+        segments, rgb = meshes.arrow_segments(state.grid, state.frame, self.arrow_spacing)
+        self._put("/field/arrows", self.server.scene.add_line_segments, segments, rgb, thickness=1.5, thickness_units="screen")
 
     def draw_labels(self, state: ViewerState) -> None:
         assert state.field is not None
         self.drop("/labels")
         frame = state.frame
-        for k, ((x, y), text) in enumerate(geo.axis_labels(state.field["bounds"], state.grid)):
+        for k, ((x, y), text) in enumerate(formats.axis_labels(state.field["bounds"], state.grid)):
             sx, sy = frame.to_scene([(x, y)])[0]
             anchor = "top-center" if y == frame.y_min and x != frame.x_min else "center-right"
             self._put(f"/labels/{k}", self.server.scene.add_label, text, position=(sx, sy, 0.2), anchor=anchor, font_screen_scale=0.8)
@@ -139,13 +139,13 @@ class Scene:
         self.drop("/markers")
         frame = state.frame
         for job, paths in state.drawn_routes():
-            segs = [geo.route_segments(frame.to_scene(p["points"]), z=self.z()) for p in paths if len(p["points"]) > 1]
+            segs = [meshes.route_segments(frame.to_scene(p["points"]), z=self.z()) for p in paths if len(p["points"]) > 1]
             if segs:
-                rgb = geo.route_color(job["algorithm"], job["reward"])
+                rgb = colors.route_color(job["algorithm"], job["reward"])
                 self._put(f"/paths/{job['id']}", self.server.scene.add_line_segments, np.concatenate(segs), rgb, thickness=3.0, thickness_units="screen")
-        ref = [geo.route_segments(frame.to_scene(p["points"]), z=self.z(0.1)) for p in state.planner_routes if len(p["points"]) > 1]
+        ref = [meshes.route_segments(frame.to_scene(p["points"]), z=self.z(0.1)) for p in state.planner_routes if len(p["points"]) > 1]
         if ref:
-            self._put("/planner/routes", self.server.scene.add_line_segments, np.concatenate(ref), geo.PLANNER_RGB, thickness=5.0, thickness_units="screen")
+            self._put("/planner/routes", self.server.scene.add_line_segments, np.concatenate(ref), colors.PLANNER_RGB, thickness=5.0, thickness_units="screen")
         for k, (goal, radius_m) in enumerate(state.goals()):
             ((gx, gy),) = frame.to_scene([goal])
             self._put(
@@ -158,7 +158,7 @@ class Scene:
                 self.server.scene.add_point_cloud,
                 pts,
                 np.array([250, 250, 250], np.uint8),
-                point_size=0.008 * geo.SCENE_SPAN,
+                point_size=0.008 * mapframe.SCENE_SPAN,
                 point_shape="circle",
                 precision="float32",
             )
@@ -174,12 +174,12 @@ class Scene:
         above_goals = max((radius_m / state.frame.scale for _, radius_m in state.goals()), default=0.0)
         z = self.z(0.4) + above_goals
         pts = np.column_stack([state.frame.to_scene([xy for xy, _ in vessels]), np.full(len(vessels), z)]).astype(np.float32)
-        size = 0.016 * geo.SCENE_SPAN
+        size = 0.016 * mapframe.SCENE_SPAN
         self._put(
             "/vessels/rim",
             self.server.scene.add_point_cloud,
             pts,
-            np.array(geo.VESSEL_RIM_RGB, np.uint8),
+            np.array(colors.VESSEL_RIM_RGB, np.uint8),
             point_size=size,
             point_shape="circle",
             precision="float32",
@@ -192,20 +192,20 @@ class Scene:
 
     # --- cameras -----------------------------------------------------------------------
 
-    def pose(self, frame: geo.MapFrame) -> geo.Pose:
-        return geo.perspective_pose(frame) if self.is_3d else geo.top_down_pose(frame)
+    def pose(self, frame: mapframe.MapFrame) -> mapframe.Pose:
+        return mapframe.perspective_pose(frame) if self.is_3d else mapframe.top_down_pose(frame)
 
-    def reset_cameras(self, frame: geo.MapFrame) -> None:
+    def reset_cameras(self, frame: mapframe.MapFrame) -> None:
         """The default view follows the field; connected tabs are moved because the field changed."""
-        position, look_at, fov = geo.top_down_pose(frame)
+        position, look_at, fov = mapframe.top_down_pose(frame)
         cam = self.server.initial_camera
-        cam.fov, cam.near, cam.far = fov, 0.05, 50 * geo.SCENE_SPAN
+        cam.fov, cam.near, cam.far = fov, 0.05, 50 * mapframe.SCENE_SPAN
         cam.position, cam.look_at, cam.up = position, look_at, (0.0, 0.0, 1.0)
         for client in self.server.get_clients().values():
             move_camera(client, self.pose(frame))
 
 
-def move_camera(client: viser.ClientHandle, pose: geo.Pose) -> None:
+def move_camera(client: viser.ClientHandle, pose: mapframe.Pose) -> None:
     position, look_at, fov = pose
     with client.atomic():
         client.camera.fov = fov

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from frontend import geometry as geo
+from frontend import charts, colors, formats, mapframe, tables
 from frontend import timeline as tl
 from frontend.client import JSON, ApiError, FlowRouteClient
 
@@ -27,7 +27,7 @@ def default_starts(field: JSON) -> list[Start]:
     so a new field shows routes at once."""
     if field.get("starts"):
         return [(float(x), float(y)) for x, y in field["starts"]]
-    frame = geo.MapFrame.from_bounds(field["bounds"])
+    frame = mapframe.MapFrame.from_bounds(field["bounds"])
     return [(frame.x_min + fx * frame.width, frame.y_min + fy * frame.height) for fx, fy in PAPER_START_FRACTIONS]
 
 
@@ -79,7 +79,7 @@ class Series:
     -1 std line its band fills down to."""
 
     label: str
-    values: geo.FloatArray
+    values: mapframe.FloatArray
     rgb: tuple[int, int, int]
     width: float = 2.0
     alpha: float = 1.0
@@ -88,9 +88,9 @@ class Series:
 
 @dataclass(frozen=True)
 class Chart:
-    """The learning curves of the selection on one episode axis (no NaN: see ``geometry.shared_episode_axis``)."""
+    """The learning curves of the selection on one episode axis (no NaN: see ``charts.shared_episode_axis``)."""
 
-    episodes: geo.FloatArray
+    episodes: mapframe.FloatArray
     series: list[Series] = field(default_factory=list)
 
 
@@ -109,8 +109,8 @@ class ViewerState:
         self.api = api
         self.fields: list[JSON] = []
         self.field: JSON | None = None
-        self.grid: geo.FieldGrid | None = None
-        self.frame = geo.MapFrame(0.0, 0.0, geo.SCENE_SPAN, geo.SCENE_SPAN)
+        self.grid: mapframe.FieldGrid | None = None
+        self.frame = mapframe.MapFrame(0.0, 0.0, mapframe.SCENE_SPAN, mapframe.SCENE_SPAN)
         self.jobs: list[JSON] = []
         self.selections: dict[str, Selection] = {}
         self.selected = ""
@@ -124,7 +124,7 @@ class ViewerState:
         """The shown time, field seconds: the field and the vessels are drawn at it."""
         self.departure: float | None = None
         """When routes leave, field seconds; None: the API's default, the field's first time."""
-        self._grids: dict[float, geo.FieldGrid] = {}
+        self._grids: dict[float, mapframe.FieldGrid] = {}
 
     # --- fields ------------------------------------------------------------------------
 
@@ -153,10 +153,10 @@ class ViewerState:
 
     def select_field(self, field: JSON) -> None:
         """Show ``field``: its grid, its own default starts, no jobs until ``apply_jobs``."""
-        nx, ny = geo.grid_request_shape(field["bounds"])
+        nx, ny = mapframe.grid_request_shape(field["bounds"])
         self.grid = self.api.grid(field["id"], nx, ny)
         self.field = field
-        self.frame = geo.MapFrame.from_bounds(field["bounds"])
+        self.frame = mapframe.MapFrame.from_bounds(field["bounds"])
         self.starts = default_starts(field)
         self.routes, self.planner_routes = {}, []
         self.jobs, self.selections, self.selected = [], {}, ""
@@ -175,7 +175,7 @@ class ViewerState:
         if seconds == self.time:
             return False
         if seconds not in self._grids:
-            nx, ny = geo.grid_request_shape(self.field["bounds"])
+            nx, ny = mapframe.grid_request_shape(self.field["bounds"])
             if len(self._grids) >= GRID_CACHE:
                 self._grids.pop(next(iter(self._grids)))
             self._grids[seconds] = self.api.grid(self.field["id"], nx, ny, tl.to_api(seconds, self.geographic_field))
@@ -226,10 +226,10 @@ class ViewerState:
             return []
         out: list[tuple[Start, tuple[int, int, int]]] = []
         for job, paths in self.drawn_routes():
-            rgb = geo.route_color(job["algorithm"], job["reward"])
+            rgb = colors.route_color(job["algorithm"], job["reward"])
             out += [(tl.vessel_position(p["points"], tl.point_times(p), self.time), rgb) for p in paths if p["points"]]
         out += [
-            (tl.vessel_position(p["points"], tl.point_times(p), self.time), geo.PLANNER_RGB)
+            (tl.vessel_position(p["points"], tl.point_times(p), self.time), colors.PLANNER_RGB)
             for p in self.planner_routes
             if p["points"]
         ]
@@ -303,10 +303,10 @@ class ViewerState:
         if not jobs:
             return None
         curves = {job["id"]: self.api.curve(job["id"]) for job in jobs}
-        x = geo.shared_episode_axis([c["episodes"] for c in curves.values()])
+        x = charts.shared_episode_axis([c["episodes"] for c in curves.values()])
 
-        def resampled(job: JSON) -> geo.FloatArray:
-            return geo.resample_curve(curves[job["id"]]["episodes"], curves[job["id"]]["smoothed"], x)
+        def resampled(job: JSON) -> mapframe.FloatArray:
+            return charts.resample_curve(curves[job["id"]]["episodes"], curves[job["id"]]["smoothed"], x)
 
         series: list[Series] = []
         if self.is_batch:
@@ -314,8 +314,8 @@ class ViewerState:
             for job in jobs:
                 groups.setdefault(job_kind(job), []).append(job)
             for kind, members in groups.items():
-                rgb = geo.route_color(members[0]["algorithm"], members[0]["reward"])
-                mean, lo, hi = geo.seed_band([resampled(j) for j in members])
+                rgb = colors.route_color(members[0]["algorithm"], members[0]["reward"])
+                mean, lo, hi = charts.seed_band([resampled(j) for j in members])
                 k = len(series) + 1  # the mean's chart index: uPlot counts the x axis as series 0
                 series += [
                     Series(f"{kind} (mean of {len(members)})", mean, rgb),
@@ -323,7 +323,7 @@ class ViewerState:
                     Series("+1 std", hi, rgb, 1.0, 0.3, band_of=k + 1),
                 ]
         else:
-            series = [Series(route_label(job), resampled(job), geo.route_color(job["algorithm"], job["reward"])) for job in jobs]
+            series = [Series(route_label(job), resampled(job), colors.route_color(job["algorithm"], job["reward"])) for job in jobs]
         return Chart(x, series)
 
     # --- routes ------------------------------------------------------------------------
@@ -367,7 +367,7 @@ class ViewerState:
 
     def add_start(self, x: float, y: float) -> str:
         """A new start (m): checked by the API, then every selected job is routed from it; returns the status line."""
-        where = geo.format_point((x, y), self.grid)
+        where = formats.format_point((x, y), self.grid)
         if not self.selected_jobs():
             return "Select a trained job first."
         if (refusal := self.refusal((x, y))) is not None:
@@ -404,14 +404,14 @@ class ViewerState:
         jobs = {j["id"]: j for j in self.selected_jobs()}
         return [(jobs[job_id], paths) for job_id, paths in self.routes.items() if job_id in jobs and paths]
 
-    def route_rows(self) -> list[geo.RouteRow]:
+    def route_rows(self) -> list[tables.RouteRow]:
         rows = [self._row(route_label(job), p) for job, paths in self.drawn_routes() for p in paths]
         return rows + [self._row("planner", p) for p in self.planner_routes]
 
-    def _row(self, label: str, path: JSON) -> geo.RouteRow:
-        start = geo.format_point(path["start"], self.grid)
+    def _row(self, label: str, path: JSON) -> tables.RouteRow:
+        start = formats.format_point(path["start"], self.grid)
         ratio = path.get("effort_ratio")
-        return geo.RouteRow(
+        return tables.RouteRow(
             label=label,
             start=start,
             departure=tl.time_text(tl.to_seconds(path["departure"]), self.geographic_field),
@@ -426,8 +426,8 @@ class ViewerState:
 
     def legend(self) -> list[tuple[str, tuple[int, int, int]]]:
         kinds = {(j["algorithm"], j["reward"]): job_kind(j) for j in self.selected_jobs()}
-        entries = [(label, geo.route_color(a, r)) for (a, r), label in kinds.items()]
-        return [*entries, ("planner (reference)", geo.PLANNER_RGB)] if entries else []
+        entries = [(label, colors.route_color(a, r)) for (a, r), label in kinds.items()]
+        return [*entries, ("planner (reference)", colors.PLANNER_RGB)] if entries else []
 
     def goals(self) -> list[tuple[Start, float]]:
         """Each selected goal (m) once, with the marker radius (m): the vessel's step, or 3 % of the shorter side."""

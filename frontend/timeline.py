@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from frontend.geometry import FloatArray, format_quantity
+from frontend.formats import format_quantity
+from frontend.mapframe import FloatArray
 
 
 def to_seconds(value: str | float) -> float:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from frontend import geometry as geo
+from frontend import colors, formats, mapframe
 from frontend.app import start_viewer
 from frontend.scene import EXTRUDE, LAYERS
 from frontend.state import job_label
@@ -62,7 +62,7 @@ def setup() -> Iterator[dict[str, Any]]:
                 browser = launch_chromium(p)
                 page = open_viewer(browser, handle.url, timeout_ms=120_000)  # a shared 2-core machine can be slow
                 client = wait_for(lambda: next(iter(handle.server.get_clients().values()), None), 30, "the browser's websocket")
-                pose = geo.top_down_pose(handle.viewer.state.frame)
+                pose = mapframe.top_down_pose(handle.viewer.state.frame)
                 wait_for(lambda: np.allclose(client.camera.position, pose[0], atol=0.5), 30, "the top-down camera")
                 # The planner's reference routes come last (after the learned ones): the pictures start from the full scene.
                 wait_for(lambda: handle.viewer.state.routes and "/planner/routes" in handle.viewer.scene.handles, 120, "the first routes")
@@ -102,7 +102,7 @@ def set_layers(page: Any, on: bool) -> None:
 
 def test_scene_renders_the_field_and_the_routes(setup: dict[str, Any]) -> None:
     page, viewer = setup["page"], setup["viewer"]
-    slow, rim = tuple(geo.colormap_rgb(0.05)), tuple(geo.colormap_rgb(0.85))
+    slow, rim = tuple(colors.colormap_rgb(0.05)), tuple(colors.colormap_rgb(0.85))
     loaded = canvas_pixels(page)
     deadline = time.monotonic() + 60
     while (near(loaded, slow) <= 2000 or near(loaded, rim) <= 2000) and time.monotonic() < deadline:
@@ -125,7 +125,7 @@ def test_scene_renders_the_field_and_the_routes(setup: dict[str, Any]) -> None:
     # Counting that colour, rather than diffing the two pictures, keeps the check blind to anything else that
     # is redrawn in between (the arrows re-space when the camera settles).
     job = viewer.state.selected_jobs()[0]
-    route_rgb = tuple(geo.route_color(job["algorithm"], job["reward"]))
+    route_rgb = tuple(colors.route_color(job["algorithm"], job["reward"]))
     with_routes = canvas_pixels(page)
     page.get_by_label("Routes", exact=True).uncheck()
     try:
@@ -154,8 +154,8 @@ def test_click_on_the_map_adds_a_route_through_the_api(setup: dict[str, Any]) ->
     direct = sandbox.http.post(f"/v1/jobs/{job['id']}/paths", json={"starts": [list(start)]}).json()["paths"][0]
     assert direct["effort"] == pytest.approx(drawn["effort"]) and direct["points"] == drawn["points"]
     # ... and the table in the page has the new row, effort included.
-    page.get_by_text(geo.format_point(start), exact=True).first.wait_for(timeout=30_000)
-    page.get_by_role("cell", name=geo.format_effort(drawn["effort"]), exact=True).first.wait_for(timeout=15_000)
+    page.get_by_text(formats.format_point(start), exact=True).first.wait_for(timeout=30_000)
+    page.get_by_role("cell", name=formats.format_effort(drawn["effort"]), exact=True).first.wait_for(timeout=15_000)
 
 
 def test_click_inside_an_island_shows_the_api_refusal(setup: dict[str, Any]) -> None:
@@ -177,7 +177,7 @@ def test_choosing_another_job_redraws_the_routes(setup: dict[str, Any]) -> None:
     page.get_by_label("Jobs").click()
     page.get_by_role("option", name=job_label(energy), exact=True).click()
     wait_for(lambda: f"/paths/{energy['id']}" in viewer.scene.handles, 30, "the energy job's routes")
-    red_before = near(canvas_pixels(page), geo.route_color("qlearning", "energy"), 60)
+    red_before = near(canvas_pixels(page), colors.route_color("qlearning", "energy"), 60)
     energy_routes = [p["points"] for p in viewer.state.routes[energy["id"]]]
 
     page.get_by_label("Jobs").click()
@@ -186,7 +186,7 @@ def test_choosing_another_job_redraws_the_routes(setup: dict[str, Any]) -> None:
         lambda: f"/paths/{lan['id']}" in viewer.scene.handles and f"/paths/{energy['id']}" not in viewer.scene.handles, 30, "the lan job's routes"
     )
     lan_routes = [p["points"] for p in viewer.state.routes[lan["id"]]]
-    red_after = near(canvas_pixels(page), geo.route_color("qlearning", "energy"), 60)
+    red_after = near(canvas_pixels(page), colors.route_color("qlearning", "energy"), 60)
     assert lan_routes != energy_routes  # another policy, other routes, from the same starts
     assert red_before > 100 and red_after < red_before / 4  # and the energy colour left the map
     page.get_by_role("cell", name="Q·lan s0").first.wait_for(timeout=15_000)
@@ -278,8 +278,8 @@ def test_the_learning_curve_is_drawn(setup: dict[str, Any]) -> None:
     box = chart.bounding_box()
     assert box is not None
     pixels = np.asarray(Image.open(io.BytesIO(page.screenshot(clip=box))).convert("RGB"))
-    stroke = near(pixels, geo.route_color(job["algorithm"], job["reward"]), 60)
-    rows = np.flatnonzero((np.abs(pixels.astype(int) - np.array(geo.route_color(job["algorithm"], job["reward"]))).sum(-1) < 60).any(axis=1))
+    stroke = near(pixels, colors.route_color(job["algorithm"], job["reward"]), 60)
+    rows = np.flatnonzero((np.abs(pixels.astype(int) - np.array(colors.route_color(job["algorithm"], job["reward"]))).sum(-1) < 60).any(axis=1))
     assert stroke > 100, "no curve pixels"
     assert rows.max() - rows.min() > 0.2 * pixels.shape[0], "the curve is flat: no y range"
 
@@ -298,7 +298,7 @@ def test_the_3d_view_keeps_the_routes_on_the_map(setup: dict[str, Any]) -> None:
         assert z.min() >= 0.0
         assert z.max() <= EXTRUDE + 0.5  # on, or just above, the extruded land and islands
         job = viewer.state.selected_jobs()[0]
-        assert near(canvas_pixels(page), geo.route_color(job["algorithm"], job["reward"]), 70) > 300
+        assert near(canvas_pixels(page), colors.route_color(job["algorithm"], job["reward"]), 70) > 300
     finally:
         open_dropdown(page, "View")
         page.get_by_role("option", name=re.compile("^2-D")).click()
@@ -360,9 +360,9 @@ def look(page: Any, viewer: Any, client: Any) -> tuple[float, list[tuple[float, 
     """What the page draws (arrows hidden): the canvas row of the jet (the median row of its top-speed colour,
     viridis yellow) and the vessel markers (dark rims), each checked against where the state puts it."""
     pixels = canvas_pixels(page).astype(int)
-    rows = np.nonzero(np.abs(pixels - geo.colormap_rgb(0.97).astype(int)).sum(axis=-1) < 60)[0]
+    rows = np.nonzero(np.abs(pixels - colors.colormap_rgb(0.97).astype(int)).sum(axis=-1) < 60)[0]
     assert rows.size > 2000, "the jet's colour is not on the map"
-    dark = np.argwhere(np.abs(pixels - np.array(geo.VESSEL_RIM_RGB)).sum(axis=-1) < 60)
+    dark = np.argwhere(np.abs(pixels - np.array(colors.VESSEL_RIM_RGB)).sum(axis=-1) < 60)
     size = canvas_size(page)
     with viewer.lock:
         expected = [world_to_pixel(client.camera, (*viewer.state.frame.to_scene([xy])[0], 0.0), size) for xy, _ in viewer.state.vessels()]

@@ -20,7 +20,7 @@ import httpx
 import numpy as np
 import pytest
 
-from frontend import geometry as geo
+from frontend import colors
 from frontend.client import FlowRouteClient
 from tests.integration.conftest import FAST, Server, free_port
 from tests.integration.sandbox import CHROMIUM, launch_chromium, open_viewer, wait_for
@@ -111,7 +111,7 @@ def test_the_viewer_of_a_keyed_server_draws_the_routes(keyed: dict[str, Any]) ->
     """In Chromium: the route table lists the job's and the planner's routes, and the job's colour is on the map."""
     sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
     job = keyed["job"]
-    route_rgb = np.array(geo.route_color(job["algorithm"], job["reward"]))
+    route_rgb = np.array(colors.route_color(job["algorithm"], job["reward"]))
     with sync_playwright() as p:
         browser = launch_chromium(p)
         try:

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from app.schemas.paths import PathsOut
-from frontend import geometry as geo
+from frontend import colors
 from frontend import timeline as tl
 from frontend.client import FlowRouteClient
 from frontend.state import ViewerState, default_starts, field_label
@@ -166,7 +166,7 @@ def test_a_field_with_several_times_is_drawn_and_routed_at_the_chosen_time(
     dt = path["time"] / path["steps"]
     assert state.set_time(axis.first + 2.5 * dt)
     (x, y), rgb = state.vessels()[0]
-    assert (x, y) == pytest.approx(np.mean(path["points"][2:4], axis=0)) and rgb == geo.route_color("qlearning", "energy")
+    assert (x, y) == pytest.approx(np.mean(path["points"][2:4], axis=0)) and rgb == colors.route_color("qlearning", "energy")
     assert len(state.vessels()) == len(state.routes[job["id"]]) + len(state.planner_routes)
 
     # Leave at the shown time: the learned and the planned routes are asked again with that departure.

@@ -1,4 +1,4 @@
-"""The viewer's geometry builders against truths checkable by hand (no browser, no server)."""
+"""The viewer's pure builders (map frame, colours, meshes, formats, tables, charts) against truths checkable by hand (no browser, no server)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.domain.fields.projection import GeoFrame
-from frontend import geometry as geo
+from frontend import charts, colors, formats, mapframe, meshes, tables
 
 BOUNDS = {"x_min": 0.0, "x_max": 120.0, "y_min": 0.0, "y_max": 100.0}
 
@@ -30,9 +30,9 @@ def grid_json(u: float, v: float, nx: int = 25, ny: int = 21, land: np.ndarray |
 
 
 def test_map_frame_round_trip_and_scale() -> None:
-    paper = geo.MapFrame.from_bounds(BOUNDS)
+    paper = mapframe.MapFrame.from_bounds(BOUNDS)
     assert paper.scale == 1.0 and paper.scene_size == (120.0, 100.0)
-    region = geo.MapFrame.from_bounds({"x_min": -5e5, "x_max": 5e5, "y_min": -2.5e5, "y_max": 2.5e5})
+    region = mapframe.MapFrame.from_bounds({"x_min": -5e5, "x_max": 5e5, "y_min": -2.5e5, "y_max": 2.5e5})
     assert region.scene_size == pytest.approx((120.0, 60.0))
     pts = np.array([[-5e5, -2.5e5], [1234.5, -999.0]])
     assert region.to_scene(pts)[0] == pytest.approx([0.0, 0.0])
@@ -45,32 +45,32 @@ def test_grid_from_json_turns_land_into_nan() -> None:
     body = grid_json(0.5, 0.0, land=land)
     body["u"][0][0] = 0.0  # a land cell sent as 0 instead of null is still land
     body["land"][0][0] = True
-    grid = geo.FieldGrid.from_json(body)
+    grid = mapframe.FieldGrid.from_json(body)
     assert np.isnan(grid.u[3:6, 4:9]).all() and np.isnan(grid.u[0, 0])
     assert np.isnan(grid.speed).sum() == land.sum() + 1
     assert grid.v_fm == 0.5
 
 
 def test_grid_request_shape_keeps_cells_square() -> None:
-    assert geo.grid_request_shape(BOUNDS) == (240, 200)
-    assert geo.grid_request_shape({"x_min": 0, "x_max": 1e6, "y_min": 0, "y_max": 5e5}, 120) == (120, 60)
+    assert mapframe.grid_request_shape(BOUNDS) == (240, 200)
+    assert mapframe.grid_request_shape({"x_min": 0, "x_max": 1e6, "y_min": 0, "y_max": 5e5}, 120) == (120, 60)
 
 
 def test_speed_image_colours_rows_south_first_and_paints_land() -> None:
     x, y = np.linspace(0, 120, 13), np.linspace(0, 100, 11)
     u = np.tile(y[:, None] / 100.0, (1, x.size))  # speed grows northwards, 0 .. 1 m/s
     u[5, 6] = np.nan
-    grid = geo.FieldGrid(x, y, u, np.zeros_like(u), v_fm=1.0, bounds=BOUNDS)
-    img = geo.speed_image(grid)
+    grid = mapframe.FieldGrid(x, y, u, np.zeros_like(u), v_fm=1.0, bounds=BOUNDS)
+    img = colors.speed_image(grid)
     assert img.shape == (11, 13, 4) and img.dtype == np.uint8 and (img[..., 3] == 255).all()
-    assert tuple(img[0, 0, :3]) == tuple(geo.colormap_rgb(0.0))  # row 0 is the south edge: slowest
-    assert tuple(img[-1, 0, :3]) == tuple(geo.colormap_rgb(1.0))  # viridis yellow at V_fm
-    assert tuple(img[5, 6, :3]) == geo.LAND_RGB
+    assert tuple(img[0, 0, :3]) == tuple(colors.colormap_rgb(0.0))  # row 0 is the south edge: slowest
+    assert tuple(img[-1, 0, :3]) == tuple(colors.colormap_rgb(1.0))  # viridis yellow at V_fm
+    assert tuple(img[5, 6, :3]) == colors.LAND_RGB
     assert img[-1, 0, 0] > 200 and img[0, 0, 2] > img[0, 0, 1]  # yellow north, purple south
 
 
 def test_colorbar_html_has_gradient_and_ticks() -> None:
-    bar = geo.colorbar_html(0.8)
+    bar = tables.colorbar_html(0.8)
     assert "linear-gradient" in bar and "m/s" in bar
     for tick in ("0", "0.2", "0.4", "0.6", "0.8"):
         assert f">{tick}</span>" in bar
@@ -80,15 +80,15 @@ def test_colorbar_html_has_gradient_and_ticks() -> None:
     ("lo", "hi", "expected"), [(0, 120, [0, 25, 50, 75, 100]), (0, 100, [0, 20, 40, 60, 80, 100]), (-44.3, -40.1, [-44, -43, -42, -41])]
 )
 def test_nice_ticks(lo: float, hi: float, expected: list[float]) -> None:
-    assert geo.nice_ticks(lo, hi) == pytest.approx(expected)
+    assert charts.nice_ticks(lo, hi) == pytest.approx(expected)
 
 
 def test_arrows_in_a_uniform_current_point_downstream_with_length_by_speed() -> None:
-    grid = geo.FieldGrid.from_json(grid_json(0.0, 0.5, v_fm=1.0))  # northward at half of V_fm
-    frame = geo.MapFrame.from_bounds(BOUNDS)
-    seg, colors = geo.arrow_segments(grid, frame, spacing_m=10.0)
+    grid = mapframe.FieldGrid.from_json(grid_json(0.0, 0.5, v_fm=1.0))  # northward at half of V_fm
+    frame = mapframe.MapFrame.from_bounds(BOUNDS)
+    seg, rgb = meshes.arrow_segments(grid, frame, spacing_m=10.0)
     n_arrows = 12 * 10
-    assert seg.shape == (3 * n_arrows, 2, 3) and colors.shape == seg.shape and seg.dtype == np.float32
+    assert seg.shape == (3 * n_arrows, 2, 3) and rgb.shape == seg.shape and seg.dtype == np.float32
     shafts = seg[:n_arrows]
     d = shafts[:, 1, :2] - shafts[:, 0, :2]
     assert np.allclose(d[:, 0], 0.0, atol=1e-5) and np.allclose(d[:, 1], 0.9 * 10.0 * 0.5, atol=1e-4)
@@ -101,16 +101,16 @@ def test_arrows_in_a_uniform_current_point_downstream_with_length_by_speed() -> 
 def test_arrow_density_follows_spacing_skips_land_and_is_capped() -> None:
     land = np.zeros((21, 25), bool)
     land[:, :12] = True  # the western half is land
-    grid = geo.FieldGrid.from_json(grid_json(1.0, 0.0, land=land))
-    frame = geo.MapFrame.from_bounds(BOUNDS)
-    coarse, _ = geo.arrow_segments(grid, frame, 20.0)
-    fine, _ = geo.arrow_segments(grid, frame, 5.0)
+    grid = mapframe.FieldGrid.from_json(grid_json(1.0, 0.0, land=land))
+    frame = mapframe.MapFrame.from_bounds(BOUNDS)
+    coarse, _ = meshes.arrow_segments(grid, frame, 20.0)
+    fine, _ = meshes.arrow_segments(grid, frame, 5.0)
     assert len(fine) > 10 * len(coarse)
     assert (coarse[:, :, 0].min(axis=1) > 50.0).all()  # no arrow over land
-    capped, _ = geo.arrow_segments(grid, frame, 0.1, max_arrows=500)
+    capped, _ = meshes.arrow_segments(grid, frame, 0.1, max_arrows=500)
     assert len(capped) // 3 <= 500
-    assert geo.arrow_spacing(120.0, 30) == 4.0
-    assert geo.visible_span(100.0, np.deg2rad(90.0)) == pytest.approx(200.0)
+    assert meshes.arrow_spacing(120.0, 30) == 4.0
+    assert mapframe.visible_span(100.0, np.deg2rad(90.0)) == pytest.approx(200.0)
 
 
 def polygon_area(p: np.ndarray) -> float:
@@ -127,7 +127,7 @@ def test_ear_clipping_covers_a_concave_polygon_exactly(clockwise: bool) -> None:
     l_shape = np.array([[0, 0], [4, 0], [4, 1], [1, 1], [1, 3], [0, 3]], float)
     if clockwise:
         l_shape = l_shape[::-1]
-    faces = geo.triangulate_polygon(l_shape)
+    faces = meshes.triangulate_polygon(l_shape)
     assert faces.shape == (4, 3)
     areas = triangle_areas(np.column_stack([l_shape, np.zeros(6)]), faces)
     assert (areas > 0).all()  # counter-clockwise, none flipped
@@ -135,11 +135,11 @@ def test_ear_clipping_covers_a_concave_polygon_exactly(clockwise: bool) -> None:
 
 
 def test_obstacle_mesh_flat_and_extruded() -> None:
-    frame = geo.MapFrame.from_bounds(BOUNDS)
+    frame = mapframe.MapFrame.from_bounds(BOUNDS)
     square = [[10, 10], [20, 10], [20, 20], [10, 20], [10, 10]]  # closed ring, as GeoJSON writes it
-    v_flat, f_flat = geo.obstacles_mesh([square], frame)
+    v_flat, f_flat = meshes.obstacles_mesh([square], frame)
     assert f_flat.shape == (2, 3) and np.allclose(v_flat[:, 2], 0.01)
-    v3, f3 = geo.obstacles_mesh([square, [[50, 50], [60, 50], [55, 60]]], frame, height=5.0)
+    v3, f3 = meshes.obstacles_mesh([square, [[50, 50], [60, 50], [55, 60]]], frame, height=5.0)
     assert len(f3) == (2 + 2 * 4) + (1 + 2 * 3)  # caps plus two triangles per wall
     assert v3[:, 2].min() == pytest.approx(0.01) and v3[:, 2].max() == pytest.approx(5.01)
     assert f3.max() < len(v3)
@@ -148,35 +148,35 @@ def test_obstacle_mesh_flat_and_extruded() -> None:
 def test_land_mesh_merges_rows_and_walls_the_coast() -> None:
     land = np.zeros((21, 25), bool)
     land[4:6, 10:13] = True  # a 3 x 2 block of 5 m cells
-    grid = geo.FieldGrid.from_json(grid_json(1.0, 0.0, land=land))
-    frame = geo.MapFrame.from_bounds(BOUNDS)
-    verts, faces = geo.land_mesh(grid, frame)
+    grid = mapframe.FieldGrid.from_json(grid_json(1.0, 0.0, land=land))
+    frame = mapframe.MapFrame.from_bounds(BOUNDS)
+    verts, faces = meshes.land_mesh(grid, frame)
     assert len(faces) == 2 * 2  # one quad per row run
     assert triangle_areas(verts, faces).sum() == pytest.approx(15.0 * 10.0)
-    _v3, f3 = geo.land_mesh(grid, frame, height=3.0)
+    _v3, f3 = meshes.land_mesh(grid, frame, height=3.0)
     assert len(f3) == 4 + 2 * (3 + 3 + 2 + 2)  # tops plus one wall per coast cell edge
-    assert geo.land_mesh(geo.FieldGrid.from_json(grid_json(1.0, 0.0)), frame)[1].shape == (0, 3)
+    assert meshes.land_mesh(mapframe.FieldGrid.from_json(grid_json(1.0, 0.0)), frame)[1].shape == (0, 3)
 
 
 def test_route_segments_chain_the_points() -> None:
     pts = np.array([[0, 0], [1, 0], [1, 2]], float)
-    seg = geo.route_segments(pts, z=0.1)
+    seg = meshes.route_segments(pts, z=0.1)
     assert seg.shape == (2, 2, 3)
     assert np.allclose(seg[0, 1], seg[1, 0]) and np.allclose(seg[:, :, 2], 0.1)
-    lifted = geo.route_segments(pts, heights=[0.0, 1.0, 3.0], z=0.1)
+    lifted = meshes.route_segments(pts, heights=[0.0, 1.0, 3.0], z=0.1)
     assert lifted[1, 1, 2] == pytest.approx(3.1)
 
 
 def test_route_colours_are_distinct_and_stable() -> None:
     keys = [(a, r) for a in ("sarsa", "qlearning", "dqn", "dueling_dqn") for r in ("energy", "lan")]
-    colours = {geo.route_color(a, r) for a, r in keys}
-    assert len(colours) == len(keys) and geo.PLANNER_RGB not in colours
-    assert geo.route_color("planner", "energy") == geo.PLANNER_RGB
-    assert geo.route_color("ppo", "energy") == geo.route_color("ppo", "energy")
+    colours = {colors.route_color(a, r) for a, r in keys}
+    assert len(colours) == len(keys) and colors.PLANNER_RGB not in colours
+    assert colors.route_color("planner", "energy") == colors.PLANNER_RGB
+    assert colors.route_color("ppo", "energy") == colors.route_color("ppo", "energy")
 
 
 def test_axis_labels_in_meters_and_lon_lat() -> None:
-    labels = geo.axis_labels(BOUNDS, None)
+    labels = formats.axis_labels(BOUNDS, None)
     assert ((50.0, 0.0), "50 m") in labels and ((0.0, 40.0), "40 m") in labels
     frame = GeoFrame(lon0=-42.0, lat0=-24.0)
     (x0, y0), (x1, y1) = frame.to_xy(np.array([[-45.0, -26.5], [-39.0, -21.5]]))
@@ -186,8 +186,8 @@ def test_axis_labels_in_meters_and_lon_lat() -> None:
     lon = frame.to_lonlat(np.column_stack([xs, np.zeros_like(xs)]))[:, 0]
     lat = frame.to_lonlat(np.column_stack([np.zeros_like(ys), ys]))[:, 1]
     nan = np.zeros((26, 31))
-    grid = geo.FieldGrid(xs, ys, nan, nan, v_fm=1.0, bounds=bounds, lon=lon, lat=lat)
-    geo_labels = dict((text, pos) for pos, text in geo.axis_labels(bounds, grid))
+    grid = mapframe.FieldGrid(xs, ys, nan, nan, v_fm=1.0, bounds=bounds, lon=lon, lat=lat)
+    geo_labels = dict((text, pos) for pos, text in formats.axis_labels(bounds, grid))
     assert {"44°W", "42°W", "40°W", "26°S", "22°S"} <= set(geo_labels)
     assert geo_labels["42°W"][0] == pytest.approx(0.0, abs=1e-6)  # the frame's centre meridian is x = 0
     # Latitude is not linear in the conformal frame's y: between the 26 samples it is within metres.
@@ -195,23 +195,23 @@ def test_axis_labels_in_meters_and_lon_lat() -> None:
 
 
 def test_points_read_in_lon_lat_or_metres_with_sensible_digits() -> None:
-    assert geo.format_point((165712.3456, -225401.9)) == "165.71 km, -225.4 km"
-    assert geo.format_point((12.345678, 80.0)) == "12.35 m, 80 m"
+    assert formats.format_point((165712.3456, -225401.9)) == "165.71 km, -225.4 km"
+    assert formats.format_point((12.345678, 80.0)) == "12.35 m, 80 m"
     frame = GeoFrame(lon0=-42.0, lat0=-24.0)
     xs, ys = np.linspace(-3e5, 3e5, 241), np.linspace(-2e5, 2e5, 161)  # as /grid samples a field: 240 cells along the longer side
     lon = frame.to_lonlat(np.column_stack([xs, np.zeros_like(xs)]))[:, 0]
     lat = frame.to_lonlat(np.column_stack([np.zeros_like(ys), ys]))[:, 1]
-    grid = geo.FieldGrid(xs, ys, np.zeros((161, 241)), np.zeros((161, 241)), v_fm=1.0, bounds=BOUNDS, lon=lon, lat=lat)
+    grid = mapframe.FieldGrid(xs, ys, np.zeros((161, 241)), np.zeros((161, 241)), v_fm=1.0, bounds=BOUNDS, lon=lon, lat=lat)
     (want,) = frame.to_lonlat(np.array([[1e5, -5e4]]))
-    assert geo.format_point((1e5, -5e4), grid) == f"{abs(want[0]):.4f}°W, {abs(want[1]):.4f}°S"
+    assert formats.format_point((1e5, -5e4), grid) == f"{abs(want[0]):.4f}°W, {abs(want[1]):.4f}°S"
 
 
 def test_route_table_lists_every_metric() -> None:
     rows = [
-        geo.RouteRow("qlearning/energy s0", "10 m, 20 m", "0 s", "2.5 min", 123.4, 150.0, 141.0, 47, True, 1.12),
-        geo.RouteRow("planner", "10 m, 20 m", "2016-09-14 12:00", "2016-09-17 12:00", 123456.4, 3 * 86400.0, 2.5e5, 40, True, 1.0),
+        tables.RouteRow("qlearning/energy s0", "10 m, 20 m", "0 s", "2.5 min", 123.4, 150.0, 141.0, 47, True, 1.12),
+        tables.RouteRow("planner", "10 m, 20 m", "2016-09-14 12:00", "2016-09-17 12:00", 123456.4, 3 * 86400.0, 2.5e5, 40, True, 1.0),
     ]
-    table = geo.route_table_html(rows)
+    table = tables.route_table_html(rows)
     header, first, second = table.split("<tr>")[1:]
     heads = re.findall(r'<th title="([^"]*)"[^>]*>([^<]*)</th>', header)
     assert [h for _, h in heads] == ["route", "start", "dep.", "arr.", "effort (m²/s)", "time", "dist.", "steps", "reached", "effort ratio"]
@@ -222,38 +222,38 @@ def test_route_table_lists_every_metric() -> None:
     # UTC times lose their year in the cell (kept in its tooltip); a 6-digit effort reads as a whole number.
     assert cells(second)[2:5] == ["09-14 12:00", "09-17 12:00", "123456"] and cells(second)[5:7] == ["3 d", "250 km"]
     assert 'title="2016-09-14 12:00 UTC"' in second and 'title="2016-09-17 12:00 UTC"' in second
-    assert "click" in geo.route_table_html([])
+    assert "click" in tables.route_table_html([])
 
 
 def test_legend_lists_labels_with_colours() -> None:
-    legend = geo.legend_html([("qlearning/energy", (230, 57, 70)), ("planner <ref>", (255, 255, 255))])
+    legend = tables.legend_html([("qlearning/energy", (230, 57, 70)), ("planner <ref>", (255, 255, 255))])
     assert "rgb(230,57,70)" in legend and "planner &lt;ref&gt;" in legend
 
 
 def test_the_shared_episode_axis_has_no_nan_for_any_curve() -> None:
     # the API's curves start at episode 1; an axis from 0 gave every series a leading NaN (a blank chart)
-    axis = geo.shared_episode_axis([[1, 50, 100], [1, 80]])
+    axis = charts.shared_episode_axis([[1, 50, 100], [1, 80]])
     assert axis[0] == 1 and axis[-1] == 80
-    assert np.isfinite(geo.resample_curve([1, 50, 100], [0.0, 1.0, 2.0], axis)).all()
-    assert geo.shared_episode_axis([]).shape == (1,)
+    assert np.isfinite(charts.resample_curve([1, 50, 100], [0.0, 1.0, 2.0], axis)).all()
+    assert charts.shared_episode_axis([]).shape == (1,)
 
 
 def test_curves_on_a_shared_axis_and_seed_bands() -> None:
     axis = np.array([0.0, 5.0, 10.0, 15.0])
-    short = geo.resample_curve([0, 10], [0.0, 10.0], axis)
+    short = charts.resample_curve([0, 10], [0.0, 10.0], axis)
     assert short[:3] == pytest.approx([0.0, 5.0, 10.0]) and np.isnan(short[3])
-    mean, lo, hi = geo.seed_band([np.array([1.0, 2.0, np.nan]), np.array([3.0, 6.0, 5.0])])
+    mean, lo, hi = charts.seed_band([np.array([1.0, 2.0, np.nan]), np.array([3.0, 6.0, 5.0])])
     assert mean == pytest.approx([2.0, 4.0, 5.0])
     assert hi - mean == pytest.approx([1.0, 2.0, 0.0])
     assert lo == pytest.approx(2 * mean - hi)
 
 
 def test_top_down_pose_looks_straight_down_with_north_up() -> None:
-    frame = geo.MapFrame.from_bounds(BOUNDS)
-    (px, py, pz), look, fov = geo.top_down_pose(frame)
+    frame = mapframe.MapFrame.from_bounds(BOUNDS)
+    (px, py, pz), look, fov = mapframe.top_down_pose(frame)
     assert look == (60.0, 50.0, 0.0) and px == 60.0
     assert 0 < 50.0 - py < 0.02 * pz  # a hair south of the nadir: screen-up is +y
     half_view = pz * np.tan(fov / 2)
     assert half_view > 50.0  # the whole height fits
-    pos3, _, _ = geo.perspective_pose(frame)
+    pos3, _, _ = mapframe.perspective_pose(frame)
     assert pos3[1] < 0 < pos3[2]
