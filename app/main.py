@@ -46,9 +46,8 @@ def create_app(settings: Settings | None = None, run_worker: bool | None = None)
         upgrade(engine)
         sessions = make_session_factory(engine)
         if settings.demo_field:
-            with sessions() as session:  # like a request's: the demo computes before it writes, and is committed here as a whole
+            with sessions() as session:  # like a request's: the demo computes before it writes, in one transaction
                 ensure_demo(session, settings)
-                session.commit()
         app.state.settings = settings
         app.state.sessions = sessions
         app.state.routes = RouteService(sessions, settings)

@@ -31,6 +31,7 @@ from app.settings import Settings
 from app.storage import checkpoints, queue
 from app.storage.blobs import put_blob
 from app.storage.models import JobRecord, JobStatus
+from app.storage.unit_of_work import writing
 from workers.tasks import ProgressBoard, train_remote
 
 log = logging.getLogger("flowroute.worker")
@@ -204,7 +205,7 @@ class Worker:
                 self._store_checkpoints({r.claim[0]: r for r in running})
             except Exception:  # never let them stop the jobs' release
                 log.exception("worker %s: could not store the last checkpoints", self.id)
-        with self.sessions.begin() as session:
+        with writing(self.sessions) as session:
             for r in running:
                 queue.release(session, self.id, r.claim)
             queue.forget_worker(session, self.id)
@@ -233,7 +234,7 @@ class Worker:
         with self._lock:
             claims = [r.claim for r in self.running.values()]
         problem = self.ray_problem()
-        with self.sessions.begin() as session:
+        with writing(self.sessions) as session:
             if problem is None:
                 lost = queue.heartbeat(session, self.id, claims)
             else:  # not a worker that will pick jobs up: off the live list, and the queue says why
@@ -268,7 +269,7 @@ class Worker:
                 self._start_ray()
                 if not self.ray_ready.is_set():
                     return
-            with self.sessions.begin() as session:
+            with writing(self.sessions) as session:
                 claim = queue.claim(session, self.id)
                 if claim is None:
                     return
@@ -361,7 +362,7 @@ class Worker:
             log.error("worker %s: job %s failed", self.id, claim[0], exc_info=exc)
             self._mark(claim, JobStatus.FAILED, error=short_error(exc))
         else:
-            with self.sessions.begin() as session:
+            with writing(self.sessions) as session:
                 stored = queue.finish(
                     session,
                     self.id,
@@ -383,14 +384,14 @@ class Worker:
                     checkpoints.drop(session, claim[0])
 
     def _mark(self, claim: queue.Claim, status: JobStatus, **values: Any) -> None:
-        with self.sessions.begin() as session:
+        with writing(self.sessions) as session:
             queue.finish(session, self.id, claim, status, **values)
 
     def _retry_or_fail(self, claim: queue.Claim, reason: str) -> None:
         if claim[1] >= self.settings.max_attempts:
             self._mark(claim, JobStatus.FAILED, error=f"{reason} (attempt {claim[1]} of {self.settings.max_attempts})")
             return
-        with self.sessions.begin() as session:
+        with writing(self.sessions) as session:
             queue.requeue(session, self.id, claim, reason)
 
     def _drop_lost(self) -> None:
@@ -413,7 +414,7 @@ class Worker:
             return  # asked; the answers are read on a later turn of the loop
         snapshot, taken = ray.get(list(self._taking))
         self._taking = None
-        with self.sessions.begin() as session:
+        with writing(self.sessions) as session:
             for job_id, progress in snapshot.items():
                 run = self.running.get(job_id)
                 if run is not None:
@@ -430,7 +431,7 @@ class Worker:
             run = running.get(job_id)
             if run is None:
                 continue
-            with self.sessions.begin() as session:
+            with writing(self.sessions) as session:
                 if job_id not in queue.heartbeat(session, self.id, [run.claim]):
                     checkpoints.save(session, job_id, data)
 

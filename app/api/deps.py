@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session
 
 from app.services.paths import RouteService
 from app.settings import Settings
-from app.storage.db import end_transaction
+from app.storage.unit_of_work import end_transaction
 
 
 def get_session(request: Request) -> Iterator[Session]:

@@ -23,7 +23,9 @@ from app.services.limits import check_learner_size
 from app.services.paths import RouteService
 from app.services.problems import resolve_field, resolve_problem
 from app.settings import Settings
+from app.storage import queue
 from app.storage.models import BatchRecord, JobRecord, JobStatus
+from app.storage.unit_of_work import read, write
 
 # Returns of succeeded jobs never change.
 _returns: BuildOnceLRU[np.ndarray] = BuildOnceLRU(1024)
@@ -54,20 +56,20 @@ def submit_batch(session: Session, settings: Settings, body: BatchCreate) -> tup
     problem = resolve_problem(session, resolve_field(session, body.field_id, inline_field(body)), body)
     for algorithm, spec in per_algorithm.items():
         check_learner_size(settings, algorithm, learner_hyperparameters(problem, algorithm, spec.hyperparameters))
-    field = problem.field.store(session)  # the writes start here, in the caller's transaction
-    batch = BatchRecord(
-        id=uuid.uuid4().hex, field_id=field.id, spec=body.model_dump(mode="json", exclude={"field"}) | {"field_id": field.id}
-    )
-    session.add(batch)
-    session.flush()
-    jobs = [
-        new_job(field, per_algorithm[algorithm], problem, algorithm, reward, seed, settings.max_episodes, batch.id)
-        for algorithm in algorithms
-        for reward in rewards
-        for seed in range(body.seeds)
-    ]
-    session.add_all(jobs)
-    session.flush()
+    with write(session):  # the field (if inline), the batch and its jobs: committed together
+        field = problem.field.store(session)
+        batch = BatchRecord(
+            id=uuid.uuid4().hex, field_id=field.id, spec=body.model_dump(mode="json", exclude={"field"}) | {"field_id": field.id}
+        )
+        session.add(batch)
+        session.flush()
+        jobs = [
+            new_job(field, per_algorithm[algorithm], problem, algorithm, reward, seed, settings.max_episodes, batch.id)
+            for algorithm in algorithms
+            for reward in rewards
+            for seed in range(body.seeds)
+        ]
+        session.add_all(jobs)
     return batch, jobs
 
 
@@ -80,14 +82,14 @@ def _stored_returns(session: Session, job: JobRecord) -> np.ndarray:
     return _returns.get(job.id, load)
 
 
-def batch_status(statuses: list[str]) -> str:
+def batch_status(statuses: list[JobStatus]) -> str:
     """queued until a job starts; running until all are finished; then succeeded, failed or cancelled."""
-    if all(JobStatus(s).is_terminal for s in statuses):
+    if all(s.is_terminal for s in statuses):
         for outcome in (JobStatus.FAILED, JobStatus.CANCELLED):
-            if outcome.value in statuses:
+            if outcome in statuses:
                 return outcome.value
         return JobStatus.SUCCEEDED.value
-    return JobStatus.QUEUED.value if all(s == JobStatus.QUEUED.value for s in statuses) else JobStatus.RUNNING.value
+    return JobStatus.QUEUED.value if all(s == JobStatus.QUEUED for s in statuses) else JobStatus.RUNNING.value
 
 
 def _over_seeds(per_seed: list[float]) -> dict[str, Any] | None:
@@ -131,30 +133,41 @@ def route_statistics(routes: RouteService, job_ids: list[str]) -> dict[str, Any]
 
 
 def get_batch(session: Session, batch_id: str, routes: RouteService) -> dict[str, Any]:
-    batch = session.get(BatchRecord, batch_id)
-    if batch is None:
-        raise NotFound("batch", batch_id)
-    jobs = list(session.scalars(select(JobRecord).where(JobRecord.batch_id == batch_id).order_by(JobRecord.created_at, JobRecord.id)))
-    statistics: list[dict[str, Any]] = []
-    seeds: list[list[str]] = []
-    groups: dict[tuple[str, str], list[JobRecord]] = {}
-    for job in jobs:
-        groups.setdefault((job.algorithm, job.reward), []).append(job)
-    for (algorithm, reward), members in groups.items():
-        if all(j.status == JobStatus.SUCCEEDED.value for j in members):
-            members = sorted(members, key=lambda j: j.seed)
-            returns = [_stored_returns(session, j) for j in members]
-            statistics.append({"algorithm": algorithm, "reward": reward, **seed_statistics(returns).to_dict()})
-            seeds.append([j.id for j in members])
-    statuses = [j.status for j in jobs]
-    answer = {
-        "id": batch.id,
-        "status": batch_status(statuses),
-        "counts": dict(Counter(statuses)),
-        "jobs": [job_public(j) for j in jobs],
-        "statistics": statistics,
-    }
-    session.close()  # end the read before routing: on SQLite a transaction holds the lock the route service needs
+    """Status counts, the jobs and, per (algorithm, reward) whose seeds all succeeded, the seed statistics;
+    the read ends before the routes are computed (the route service reads with its own sessions)."""
+    with read(session):
+        batch = session.get(BatchRecord, batch_id)
+        if batch is None:
+            raise NotFound("batch", batch_id)
+        jobs = list(session.scalars(select(JobRecord).where(JobRecord.batch_id == batch_id).order_by(JobRecord.created_at, JobRecord.id)))
+        statistics: list[dict[str, Any]] = []
+        seeds: list[list[str]] = []
+        groups: dict[tuple[str, str], list[JobRecord]] = {}
+        for job in jobs:
+            groups.setdefault((job.algorithm, job.reward), []).append(job)
+        for (algorithm, reward), members in groups.items():
+            if all(j.status == JobStatus.SUCCEEDED for j in members):
+                members = sorted(members, key=lambda j: j.seed)
+                returns = [_stored_returns(session, j) for j in members]
+                statistics.append({"algorithm": algorithm, "reward": reward, **seed_statistics(returns).to_dict()})
+                seeds.append([j.id for j in members])
+        statuses = [j.status for j in jobs]
+        answer = {
+            "id": batch.id,
+            "status": batch_status(statuses),
+            "counts": dict(Counter(s.value for s in statuses)),
+            "jobs": [job_public(j) for j in jobs],
+            "statistics": statistics,
+        }
     for group, job_ids in zip(statistics, seeds, strict=True):
         group.update(route_statistics(routes, job_ids))
     return answer
+
+
+def cancel_batch(session: Session, batch_id: str, routes: RouteService) -> dict[str, Any]:
+    """Cancel every queued and running job of the batch in one transaction (``queue.cancel_batch``), then read it."""
+    with write(session):
+        if session.get(BatchRecord, batch_id) is None:
+            raise NotFound("batch", batch_id)
+        queue.cancel_batch(session, batch_id)
+    return get_batch(session, batch_id, routes)

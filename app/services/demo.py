@@ -11,6 +11,7 @@ from app.services.fields import find_field, prepare_field, store_field
 from app.services.jobs import submit_job
 from app.settings import Settings
 from app.storage.models import JobRecord
+from app.storage.unit_of_work import read
 
 EXP1 = {
     "source": "lamb",
@@ -29,17 +30,19 @@ DEMO_EPISODES = 20_000
 
 
 def ensure_demo(session: Session, settings: Settings) -> None:
-    """The Exp 1 field and, if enabled, its Q-learning job, added together (the caller commits).
+    """The Exp 1 field and, if enabled, its Q-learning job, stored together (one transaction).
 
     A database that has the field but no job on it (a start with the demo job off, or one whose
     start failed before the job was stored) gets the job now."""
     prepared = prepare_field(dict(EXP1))
-    field = find_field(session, prepared.spec_hash)
+    with read(session):
+        field = find_field(session, prepared.spec_hash)
+        has_job = field is not None and session.scalar(select(JobRecord.id).where(JobRecord.field_id == field.id).limit(1)) is not None
     if not settings.demo_job:
         if field is None:
             store_field(session, prepared, dict(EXP1))
         return
-    if field is not None and session.scalar(select(JobRecord.id).where(JobRecord.field_id == field.id).limit(1)) is not None:
+    if has_job:
         return
     body = {
         **({"field_id": field.id} if field is not None else {"field": EXP1}),

@@ -24,11 +24,14 @@ from app.services.limits import check_field_samples
 from app.services.sources import PreparedField, default_grid_shape, geo_frame, load_flow, spec_source
 from app.settings import Settings
 from app.storage.blobs import get_blob, put_blob
-from app.storage.db import end_read
 from app.storage.models import FieldRecord
+from app.storage.unit_of_work import compute, read, write
 
 MAX_GRID_SAMPLES = 400
 DEFAULT_MAX_SAMPLES: int = Settings.model_fields["max_field_samples"].default
+
+Created = tuple[FieldRecord, bool]
+"""A stored field and whether this request created it (201) or found it (200)."""
 
 FLOW_CACHE_BYTES = 512 * 1024 * 1024
 """Memory for loaded flows: a gridded field of 250,000 nodes and a day of hourly snapshots is 96 MB."""
@@ -63,9 +66,7 @@ def prepare_field(request: dict[str, Any], where: str = "", max_samples: int = D
         raise prefixed(exc, where) from None
 
 
-def create_field(
-    session: Session, request: dict[str, Any], where: str = "", max_samples: int = DEFAULT_MAX_SAMPLES
-) -> tuple[FieldRecord, bool]:
+def create_field(session: Session, request: dict[str, Any], where: str = "", max_samples: int = DEFAULT_MAX_SAMPLES) -> Created:
     """Store a field described by its JSON request, or find the one with an identical spec. Returns (record, created)."""
     return store_field(session, prepare_field(request, where, max_samples), request)
 
@@ -83,57 +84,61 @@ def check_flow_speed(source: str, v_fm: float) -> None:
 
 def store_field(
     session: Session, prepared: PreparedField, request: dict[str, Any], data_blob_id: str | None = None
-) -> tuple[FieldRecord, bool]:
+) -> Created:
     """Insert ``prepared`` unless its spec is stored already; ``data_blob_id`` reuses a stored blob for its data.
 
-    Everything slow (the speed scan) is computed before the first query: on SQLite a transaction
-    holds the database's write lock from its first statement."""
+    Everything slow (the speed scan) is computed before the write begins: on SQLite a transaction
+    holds the database's write lock from its first statement. Inside a caller's ``write`` block
+    (a job's inline field) it is committed with the caller's writes."""
     flow = prepared.flow
     geo = geo_frame(flow)
     shape = (flow.y.size, flow.x.size) if isinstance(flow, GriddedField) else default_grid_shape(flow.bounds)
     v_fm = max_flow_speed(flow)
     check_flow_speed(prepared.source, v_fm)
-    existing = find_field(session, prepared.spec_hash)
-    if existing is not None:
-        return existing, False
     starts = request.get("starts")
     spec = {**prepared.spec, "times": field_times(flow), **({"starts": [list(map(float, s)) for s in starts]} if starts else {})}
-    try:
-        # The blob and its field in one savepoint: when another request stored the same spec between our
-        # lookup and insert, both go (the blob, flushed before it, outlived the failed insert as an orphan).
-        with session.begin_nested():
-            blob_id = put_blob(session, "field", prepared.data) if data_blob_id is None and prepared.data is not None else data_blob_id
-            record = FieldRecord(
-                id=uuid.uuid4().hex,
-                spec_hash=prepared.spec_hash,
-                name=str(request.get("name") or f"{prepared.source}-{prepared.spec_hash[:8]}"),
-                source=prepared.source,
-                spec=spec,
-                bounds=flow.bounds.to_dict(),
-                grid_shape=list(shape),
-                v_fm=v_fm,
-                geo=None if geo is None else {"lon0": geo.lon0, "lat0": geo.lat0},
-                data_blob_id=blob_id,
-            )
-            session.add(record)
-    except IntegrityError:
-        # Another request stored the same spec between our lookup and insert.
-        same = find_field(session, prepared.spec_hash)
-        assert same is not None
-        return same, False
+    with write(session):
+        existing = find_field(session, prepared.spec_hash)
+        if existing is not None:
+            return existing, False
+        try:
+            # The blob and its field in one savepoint: when another request stored the same spec between our
+            # lookup and insert, both go (the blob, flushed before it, outlived the failed insert as an orphan).
+            with session.begin_nested():
+                blob_id = put_blob(session, "field", prepared.data) if data_blob_id is None and prepared.data is not None else data_blob_id
+                record = FieldRecord(
+                    id=uuid.uuid4().hex,
+                    spec_hash=prepared.spec_hash,
+                    name=str(request.get("name") or f"{prepared.source}-{prepared.spec_hash[:8]}"),
+                    source=prepared.source,
+                    spec=spec,
+                    bounds=flow.bounds.to_dict(),
+                    grid_shape=list(shape),
+                    v_fm=v_fm,
+                    geo=None if geo is None else {"lon0": geo.lon0, "lat0": geo.lat0},
+                    data_blob_id=blob_id,
+                )
+                session.add(record)
+        except IntegrityError:
+            # Another request stored the same spec between our lookup and insert.
+            same = find_field(session, prepared.spec_hash)
+            assert same is not None
+            return same, False
     return record, True
 
 
 def get_field(session: Session, field_id: str) -> FieldRecord:
-    record = session.get(FieldRecord, field_id)
+    with read(session):
+        record = session.get(FieldRecord, field_id)
     if record is None:
         raise NotFound("field", field_id)
     return record
 
 
 def list_fields(session: Session, limit: int, offset: int) -> tuple[list[FieldRecord], int]:
-    items = session.scalars(select(FieldRecord).order_by(FieldRecord.created_at, FieldRecord.id).limit(limit).offset(offset)).all()
-    return list(items), int(session.scalar(select(func.count()).select_from(FieldRecord)) or 0)
+    with read(session):
+        items = session.scalars(select(FieldRecord).order_by(FieldRecord.created_at, FieldRecord.id).limit(limit).offset(offset)).all()
+        return list(items), int(session.scalar(select(func.count()).select_from(FieldRecord)) or 0)
 
 
 def field_data(session: Session, record: FieldRecord) -> bytes | None:
@@ -141,16 +146,16 @@ def field_data(session: Session, record: FieldRecord) -> bytes | None:
 
 
 def flow_of(session: Session, record: FieldRecord) -> FlowField:
-    """The field's flow object, loaded once per process; the read ends before the (slow) import,
-    and before waiting for another thread's import of it (on SQLite it would hold everyone's turn)."""
+    """The field's flow object, loaded once per process. The (slow) import, and the wait for another
+    thread's import of it, hold no transaction (on SQLite it would hold everyone's turn)."""
     flow = _flows.peek(record.id)
     if flow is not None:
         return flow
-    end_read(session)
+    compute(session)
 
     def build() -> FlowField:
-        data = field_data(session, record)
-        end_read(session)  # on SQLite the transaction holds the write lock: never import inside it
+        with read(session):
+            data = field_data(session, record)
         flow = load_flow(record.spec, data)
         heap.trim()  # a gridded field's import buffers are free now
         return flow

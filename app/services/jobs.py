@@ -21,16 +21,17 @@ from app.domain.fields.base import FlowField
 from app.domain.fields.projection import GeoFrame
 from app.domain.navigation.rewards import Reward
 from app.schemas.jobs import JobCreate, Problem
-from app.services.errors import NotFound
+from app.services.errors import Conflict, NotFound
 from app.services.limits import check_learner_size, check_obstacles
 from app.services.problems import resolve_field, resolve_problem
 from app.settings import Settings
 from app.storage import queue
-from app.storage.blobs import get_blob
-from app.storage.db import end_read
+from app.storage.blobs import OCTET_STREAM, get_blob
 from app.storage.models import FieldRecord, JobRecord, JobStatus
+from app.storage.unit_of_work import read, write
 
 MAX_CURVE_POINTS = 2000
+POLICY_MEDIA_TYPE = OCTET_STREAM
 
 
 def finite(value: float | None) -> float | None:
@@ -95,7 +96,7 @@ def new_job(
         hyperparameters={**hyperparameters, **({"departure_window": body.departure_window} if body.departure_window else {})},
         goal_radius=problem_spec.goal_radius,
         max_steps=problem_spec.max_steps,
-        status=JobStatus.QUEUED.value,
+        status=JobStatus.QUEUED,
     )
 
 
@@ -104,20 +105,21 @@ def inline_field(body: Problem) -> dict[str, Any] | None:
 
 
 def submit_job(session: Session, settings: Settings, body: JobCreate) -> JobRecord:
-    """Validate everything a worker would trip on (reads end before any computing), then add the
-    queued job and its inline field, if any: one transaction, which the caller commits."""
+    """Validate everything a worker would trip on (no transaction held while computing), then store the
+    queued job and its inline field, if any, in one transaction: committed before the answer."""
     check_training(settings, body.algorithm, body)
     problem = resolve_problem(session, resolve_field(session, body.field_id, inline_field(body)), body)
     check_learner_size(settings, body.algorithm, learner_hyperparameters(problem, body.algorithm, body.hyperparameters))
     departure_window(body.departure_window, problem.flow)
-    job = new_job(problem.field.store(session), body, problem, body.algorithm, body.reward, body.seed, settings.max_episodes)
-    session.add(job)
-    session.flush()
+    with write(session):
+        job = new_job(problem.field.store(session), body, problem, body.algorithm, body.reward, body.seed, settings.max_episodes)
+        session.add(job)
     return job
 
 
 def get_job(session: Session, job_id: str) -> JobRecord:
-    job = session.get(JobRecord, job_id)
+    with read(session):
+        job = session.get(JobRecord, job_id)
     if job is None:
         raise NotFound("job", job_id)
     return job
@@ -135,35 +137,51 @@ def list_jobs(
         query = query.where(JobRecord.field_id == field_id)
     if batch_id is not None:
         query = query.where(JobRecord.batch_id == batch_id)
-    count = session.scalar(select(func.count()).select_from(query.subquery())) or 0
-    items = session.scalars(query.order_by(JobRecord.created_at, JobRecord.id).limit(limit).offset(offset)).all()
-    return list(items), int(count)
+    with read(session):
+        count = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+        items = session.scalars(query.order_by(JobRecord.created_at, JobRecord.id).limit(limit).offset(offset)).all()
+        return list(items), int(count)
 
 
-def request_cancel(session: Session, job_id: str) -> JobRecord:
-    """Cancel a queued job at once; flag a running one for its worker (``queue.cancel``). Finished jobs are left as they are."""
-    job = get_job(session, job_id)
-    queue.cancel(session, [job_id])
-    session.refresh(job)
-    return job
+def cancel_job(session: Session, job_id: str, wait_seconds: float) -> JobRecord:
+    """Cancel a queued job at once; flag a running one for its worker (``queue.cancel``) and wait up to
+    ``wait_seconds`` for it to stop. A finished job is returned unchanged."""
+    with write(session):
+        job = get_job(session, job_id)
+        queue.cancel(session, [job_id])
+        session.refresh(job)
+    return wait_until_stopped(session, job_id, wait_seconds) if job.status == JobStatus.RUNNING else job
 
 
 def wait_until_stopped(session: Session, job_id: str, timeout: float) -> JobRecord:
-    """Re-read the job until it is no longer running (the worker stops it) or ``timeout`` s pass."""
+    """Re-read the job until it is no longer running (the worker stops it) or ``timeout`` s pass;
+    each read ends before the sleep (on SQLite a transaction held across it would block the worker)."""
     deadline = time.monotonic() + timeout
     while True:
-        job = get_job(session, job_id)
-        session.refresh(job)
-        end_read(session)  # never hold a transaction while waiting: on SQLite it would block the worker
-        if JobStatus(job.status).is_terminal or time.monotonic() >= deadline:
+        with read(session):
+            job = get_job(session, job_id)
+            session.refresh(job)
+        if job.status.is_terminal or time.monotonic() >= deadline:
             return job
         time.sleep(0.1)
+
+
+def job_policy(session: Session, job_id: str) -> bytes:
+    """The trained policy's ``.npz`` bytes; a job without one yet is a conflict."""
+    with read(session):
+        job = get_job(session, job_id)
+        if job.policy_blob_id is None:
+            raise Conflict(f"job {job_id} is {job.status}; it has no policy yet")
+        return get_blob(session, job.policy_blob_id)
 
 
 def goal_lonlat(job: JobRecord) -> list[float] | None:
     """The job's goal in [lon, lat] degrees on a geographic field (the user gave it so), else None."""
     session = object_session(job)
-    field = session.get(FieldRecord, job.field_id) if session is not None else None  # the identity map: one read per field
+    if session is None:
+        return None
+    with read(session):
+        field = session.get(FieldRecord, job.field_id)  # the identity map: one read per field
     if field is None or field.geo is None:
         return None
     frame = GeoFrame(float(field.geo["lon0"]), float(field.geo["lat0"]))
@@ -194,7 +212,7 @@ def job_public(job: JobRecord) -> dict[str, Any]:
             "goal_rate": finite(job.progress_goal_rate),
             "env_steps": job.env_steps,
             "episodes_per_second": finite(job.episodes_per_second),
-            "eta_seconds": finite(job.eta_seconds) if job.status == JobStatus.RUNNING.value else None,
+            "eta_seconds": finite(job.eta_seconds) if job.status == JobStatus.RUNNING else None,
         },
         "attempts": job.attempts,
         "error": job.error,
@@ -218,7 +236,9 @@ def job_returns(session: Session, job: JobRecord) -> np.ndarray | None:
     """Per-episode returns of a finished job, None if it has no curve."""
     if job.curve_blob_id is None:
         return None
-    with np.load(io.BytesIO(get_blob(session, job.curve_blob_id))) as archive:
+    with read(session):
+        data = get_blob(session, job.curve_blob_id)
+    with np.load(io.BytesIO(data)) as archive:
         return np.asarray(archive["returns"], dtype=np.float64)
 
 

@@ -20,8 +20,8 @@ from app.services.cache import BuildOnceLRU
 from app.services.fields import check_flow_speed, flow_of, get_field, prefixed, prepare_field, store_field
 from app.services.sources import PreparedField, geo_frame
 from app.services.worlds import WorldSpec
-from app.storage.db import end_read
 from app.storage.models import FieldRecord
+from app.storage.unit_of_work import compute
 
 WORLD_CACHE_BYTES = 256 * 1024 * 1024
 """Memory for cached worlds: a fine step's obstacle raster alone is a few MB."""
@@ -116,8 +116,8 @@ def metric_points(geo: GeoFrame | None, xy: Any, lonlat: Any, name: str, many: b
 
 def resolve_problem(session: Session, field: FieldChoice, body: Any) -> Problem:
     """Validate goal (m or lon/lat), obstacles, vessel, goal radius and episode cap of ``body`` against
-    the field. Only reads: the read ends before the world is rasterised (SQLite's write lock)."""
-    end_read(session)
+    the field. Rasterising the world is slow: no transaction is held across it (SQLite's write lock)."""
+    compute(session)
     flow = field.flow
     geo = geo_frame(flow)
     polygons = parse_obstacles(body.obstacles, geo, flow.bounds)

@@ -6,10 +6,9 @@ can lose the lock again and again (40 threads of 5 ms transactions: p99 wait 3.3
 transactions queue first, in arrival order (``WriterQueue``); SQLite's busy timeout remains for
 other processes (the CLI). ``python bench/bench_sqlite_queue.py`` measures both.
 
-The price: on SQLite every transaction, a read too, holds the write lock. So services end a
-read (``end_read``) before slow work, and write in a short transaction that the caller (a
-route, the CLI, start-up) commits. ``end_read`` refuses a transaction that has written: a
-service never commits its caller's writes. Routes end whatever is left in the endpoint's own
+The price: on SQLite every transaction, a read too, holds the write lock. So no transaction
+stays open across slow work, and writes are short: services end their transactions only through
+the unit of work (app/storage/unit_of_work.py). Routes end whatever is left in the endpoint's own
 call (``end_transaction``, app/api/deps.py): waiting for a pool thread with the turn held
 deadlocked a burst."""
 
@@ -175,32 +174,3 @@ def make_session_factory(engine: Engine) -> sessionmaker[Session]:
             session.info.pop(WROTE, None)
 
     return factory
-
-
-class PendingWrites(RuntimeError):
-    """A service tried to end a read on a transaction that has writes (its caller's to commit)."""
-
-
-def end_read(session: Session) -> None:
-    """End ``session``'s read before slow work (on SQLite the transaction holds the write lock).
-
-    Only a read: a transaction with writes belongs to the caller, who commits it as a whole
-    (a job and its inline field together), so it is refused here, not committed."""
-    if session.new or session.dirty or session.deleted or session.info.get(WROTE):
-        raise PendingWrites("end_read on a transaction that has written: compute before the first write")
-    session.commit()
-
-
-def end_transaction(session: Session, failed: bool) -> None:
-    """End whatever transaction ``session`` still has open, as closing it would, but now: after a
-    failure, or with writes its owner did not commit, roll back; a read is committed, so the objects
-    it loaded stay readable."""
-    if not session.in_transaction():
-        return
-    if failed or session.new or session.dirty or session.deleted or session.info.get(WROTE):
-        session.rollback()
-        return
-    try:
-        session.commit()
-    except sa_exc.SQLAlchemyError:  # a read on a connection that broke (the route answered already): nothing to keep
-        session.rollback()

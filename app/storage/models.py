@@ -144,12 +144,14 @@ class JobRecord(Base):
     hyperparameters: Mapped[dict[str, Any]]
     goal_radius: Mapped[float | None] = mapped_column(Float)
     max_steps: Mapped[int] = mapped_column(Integer)
-    status: Mapped[str] = mapped_column(
-        Enum(JobStatus, native_enum=False, create_constraint=False, length=16, values_callable=lambda e: [m.value for m in e]),
-        default=JobStatus.QUEUED.value,
+    status: Mapped[JobStatus] = mapped_column(
+        Enum(
+            JobStatus, native_enum=False, create_constraint=False, validate_strings=True, length=16, values_callable=lambda e: [m.value for m in e]
+        ),
+        default=JobStatus.QUEUED,
     )
-    """A ``JobStatus`` (stored as its value, kept valid by ``ck_jobs_status``); changes only through
-    ``app.storage.queue``'s transitions."""
+    """Stored as its value (a VARCHAR that ``ck_jobs_status`` keeps to ``JobStatus``, revision 0003; an unknown
+    string is refused before it is sent); changes only along ``app.storage.queue.TRANSITIONS``."""
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     worker_id: Mapped[str | None] = mapped_column(String(64))

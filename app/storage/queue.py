@@ -11,9 +11,12 @@ Fairness: single jobs go first (oldest first); among batches, the one with the f
 jobs goes next (round-robin), so a user's 200-job batch cannot starve a single job or another
 batch queued behind it. Within a batch, jobs run in submission order.
 
-Every status change is one of ``TRANSITIONS`` (the database's CHECK constraint keeps the status
-column to ``JobStatus``), and each outcome is one structured log line
-``job_outcome job=<id> from=<status> to=<status> ...``.
+Every status change is one of ``TRANSITIONS``, enforced where it is written: each queue write is
+``UPDATE jobs SET status = <new> ... WHERE ... AND status IN (<the statuses it moves from>)`` built by
+``_move``, which refuses a pair the table does not hold (``ForbiddenTransition``) before anything is
+sent; an ORM assignment to ``JobRecord.status`` is checked the same way (``_check_assignment``), so a
+row in another status is never moved. The database's CHECK constraint keeps the column to
+``JobStatus``; each outcome is one structured log line ``job_outcome job=<id> from=<status> to=<status> ...``.
 """
 
 from __future__ import annotations
@@ -23,8 +26,9 @@ import socket
 from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import and_, case, delete, func, or_, select, update
+from sqlalchemy import Update, and_, case, delete, event, func, or_, select, update
 from sqlalchemy.orm import Session, aliased
+from sqlalchemy.orm.base import NEVER_SET, NO_VALUE
 
 from app.storage.models import JobRecord, JobStatus, WorkerRecord, utcnow
 
@@ -44,19 +48,42 @@ TRANSITIONS: dict[JobStatus, frozenset[JobStatus]] = {
 """Which status may follow which; the terminal ones never change again."""
 
 
+class ForbiddenTransition(ValueError):
+    """A status write that ``TRANSITIONS`` does not hold."""
+
+
 def allowed(old: JobStatus, new: JobStatus) -> bool:
     return new in TRANSITIONS[old]
 
 
+def check_transition(old: JobStatus, new: JobStatus, job_id: str | None = None) -> None:
+    if not allowed(old, new):
+        job = f"job {job_id}: " if job_id else ""
+        raise ForbiddenTransition(f"{job}{old} -> {new} is not a job transition (from {old}: {', '.join(sorted(TRANSITIONS[old])) or 'none'})")
+
+
+def _move(old: JobStatus, new: JobStatus, where: Any, **values: Any) -> Update:
+    """The one way the queue writes a status: ``UPDATE ... SET status = new WHERE <where> AND status = old``,
+    refused unless ``old -> new`` is a transition; a row in any other status is left as it is."""
+    check_transition(old, new)
+    return update(JobRecord).where(where, JobRecord.status == old).values(status=new, **values)
+
+
+@event.listens_for(JobRecord.status, "set", active_history=True)
+def _check_assignment(target: JobRecord, value: Any, old: Any, _initiator: Any) -> None:
+    """``job.status = new`` on a stored row obeys the same table (a new row may start anywhere the CHECK allows)."""
+    if old not in (None, NO_VALUE, NEVER_SET) and value != old:
+        check_transition(JobStatus(old), JobStatus(value), target.id)
+
+
 def outcome(job_id: str, old: JobStatus, new: JobStatus, **fields: Any) -> None:
     """One structured line per lifecycle outcome (key=value, greppable, parseable)."""
-    assert allowed(old, new), f"{old} -> {new} is not a job transition"
     extra = " ".join(f"{k}={v}" for k, v in fields.items() if v is not None)
     log.info("job_outcome job=%s from=%s to=%s%s", job_id, old.value, new.value, f" {extra}" if extra else "")
 
 
 def has_queued(session: Session) -> bool:
-    return session.scalar(select(JobRecord.id).where(JobRecord.status == Q.value).limit(1)) is not None
+    return session.scalar(select(JobRecord.id).where(JobRecord.status == Q).limit(1)) is not None
 
 
 def _next_job() -> Any:
@@ -65,14 +92,14 @@ def _next_job() -> Any:
     busy = (
         select(func.count())
         .select_from(running)
-        .where(running.batch_id == JobRecord.batch_id, running.status == R.value)
+        .where(running.batch_id == JobRecord.batch_id, running.status == R)
         .correlate(JobRecord)
         .scalar_subquery()
     )
     single_first = case((JobRecord.batch_id.is_(None), 0), else_=1)
     return (
         select(JobRecord.id)
-        .where(JobRecord.status == Q.value)
+        .where(JobRecord.status == Q)
         .order_by(single_first, busy, JobRecord.created_at, JobRecord.id)
         .limit(1)
     )
@@ -90,10 +117,10 @@ def claim(session: Session, worker_id: str) -> Claim | None:
     else:
         target = JobRecord.id == pick.scalar_subquery()
     row = session.execute(
-        update(JobRecord)
-        .where(target, JobRecord.status == Q.value)
-        .values(
-            status=R.value,
+        _move(
+            Q,
+            R,
+            target,
             worker_id=worker_id,
             attempts=JobRecord.attempts + 1,
             heartbeat_at=now,
@@ -101,8 +128,7 @@ def claim(session: Session, worker_id: str) -> Claim | None:
             episodes_done=0,
             env_steps=0,
             error=None,
-        )
-        .returning(JobRecord.id, JobRecord.attempts)
+        ).returning(JobRecord.id, JobRecord.attempts)
     ).first()
     if row is None:
         return None
@@ -116,14 +142,11 @@ def cancel(session: Session, job_ids: list[str]) -> tuple[int, int]:
     if not job_ids:
         return 0, 0
     done = session.execute(
-        update(JobRecord)
-        .where(JobRecord.id.in_(job_ids), JobRecord.status == Q.value)
-        .values(status=C.value, cancel_requested=True, finished_at=utcnow(), error="cancelled before it started")
-        .returning(JobRecord.id)
+        _move(Q, C, JobRecord.id.in_(job_ids), cancel_requested=True, finished_at=utcnow(), error="cancelled before it started").returning(JobRecord.id)
     ).scalars().all()
     flagged = session.execute(
         update(JobRecord)
-        .where(JobRecord.id.in_(job_ids), JobRecord.status == R.value, JobRecord.cancel_requested.is_(False))
+        .where(JobRecord.id.in_(job_ids), JobRecord.status == R, JobRecord.cancel_requested.is_(False))
         .values(cancel_requested=True)
         .returning(JobRecord.id)
     ).scalars().all()
@@ -136,15 +159,18 @@ def cancel(session: Session, job_ids: list[str]) -> tuple[int, int]:
 
 def cancel_batch(session: Session, batch_id: str) -> tuple[int, int]:
     """Every queued and running job of the batch, in one transaction (see ``cancel``)."""
-    ids = session.scalars(select(JobRecord.id).where(JobRecord.batch_id == batch_id, JobRecord.status.in_((Q.value, R.value)))).all()
+    ids = session.scalars(select(JobRecord.id).where(JobRecord.batch_id == batch_id, JobRecord.status.in_((Q, R)))).all()
     return cancel(session, list(ids))
 
 
-def _fenced(worker_id: str, claim: Claim) -> Any:
+def _owned(worker_id: str, claim: Claim) -> Any:
+    """The claimed run's row: its status is the caller's to add (``_fenced``, or ``_move`` from running)."""
     job_id, attempt = claim
-    return and_(
-        JobRecord.id == job_id, JobRecord.worker_id == worker_id, JobRecord.attempts == attempt, JobRecord.status == JobStatus.RUNNING.value
-    )
+    return and_(JobRecord.id == job_id, JobRecord.worker_id == worker_id, JobRecord.attempts == attempt)
+
+
+def _fenced(worker_id: str, claim: Claim) -> Any:
+    return and_(_owned(worker_id, claim), JobRecord.status == R)
 
 
 def heartbeat(session: Session, worker_id: str, claims: list[Claim]) -> set[str]:
@@ -191,7 +217,7 @@ def cancel_requested(session: Session, job_ids: list[str]) -> set[str]:
 
 def finish(session: Session, worker_id: str, claim: Claim, status: JobStatus, **values: Any) -> bool:
     """Mark the run's outcome (fenced); False if the job was taken away meanwhile."""
-    stmt = update(JobRecord).where(_fenced(worker_id, claim)).values(status=status.value, finished_at=utcnow(), heartbeat_at=None, **values)
+    stmt = _move(R, status, _owned(worker_id, claim), finished_at=utcnow(), heartbeat_at=None, **values)
     stored = bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
     if stored:
         outcome(claim[0], R, status, worker=worker_id, attempt=claim[1], error=_quoted(values.get("error")))
@@ -204,11 +230,7 @@ def _quoted(text: str | None) -> str | None:
 
 def release(session: Session, worker_id: str, claim: Claim) -> bool:
     """Give a job back to the queue on a clean shutdown, without counting the interrupted attempt."""
-    stmt = (
-        update(JobRecord)
-        .where(_fenced(worker_id, claim))
-        .values(status=JobStatus.QUEUED.value, worker_id=None, heartbeat_at=None, attempts=JobRecord.attempts - 1)
-    )
+    stmt = _move(R, Q, _owned(worker_id, claim), worker_id=None, heartbeat_at=None, attempts=JobRecord.attempts - 1)
     released = bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
     if released:
         outcome(claim[0], R, Q, worker=worker_id, reason="released_on_shutdown")
@@ -217,11 +239,7 @@ def release(session: Session, worker_id: str, claim: Claim) -> bool:
 
 def requeue(session: Session, worker_id: str, claim: Claim, reason: str) -> bool:
     """Put a job whose run broke (not its input) back in the queue; the attempt counts."""
-    stmt = (
-        update(JobRecord)
-        .where(_fenced(worker_id, claim))
-        .values(status=JobStatus.QUEUED.value, worker_id=None, heartbeat_at=None, error=reason)
-    )
+    stmt = _move(R, Q, _owned(worker_id, claim), worker_id=None, heartbeat_at=None, error=reason)
     requeued = bool(session.execute(stmt).rowcount)  # type: ignore[attr-defined]
     if requeued:
         outcome(claim[0], R, Q, worker=worker_id, attempt=claim[1], error=_quoted(reason))
@@ -232,10 +250,10 @@ def requeue_stale(session: Session, stale_seconds: float, max_attempts: int) -> 
     """Running jobs whose heartbeat is older than ``stale_seconds``: back to the queue, or failed
     after ``max_attempts`` claims (cancelled if a cancel was pending). Returns (requeued, failed)."""
     cutoff = utcnow() - timedelta(seconds=stale_seconds)
-    stale = and_(JobRecord.status == R.value, JobRecord.heartbeat_at < cutoff)
+    stale = JobRecord.heartbeat_at < cutoff
 
     def move(where: Any, status: JobStatus, **values: Any) -> list[str]:
-        stmt = update(JobRecord).where(where).values(status=status.value, worker_id=None, **values).returning(JobRecord.id)
+        stmt = _move(R, status, where, worker_id=None, **values).returning(JobRecord.id)
         ids = list(session.execute(stmt).scalars().all())
         for job_id in ids:
             outcome(job_id, R, status, reason="worker_stale")
@@ -272,14 +290,14 @@ def note_waiting(session: Session, worker_id: str, reason: str) -> None:
     forget_worker(session, worker_id)
     session.execute(
         update(JobRecord)
-        .where(JobRecord.status == Q.value, or_(JobRecord.error.is_(None), JobRecord.error.startswith(WAITING)))
+        .where(JobRecord.status == Q, or_(JobRecord.error.is_(None), JobRecord.error.startswith(WAITING)))
         .values(error=WAITING + reason)
     )
 
 
 def waiting_reason(session: Session) -> str | None:
     """Why queued jobs wait, as the last worker that could not run them said (``note_waiting``)."""
-    row = session.scalar(select(JobRecord.error).where(JobRecord.status == Q.value, JobRecord.error.startswith(WAITING)).limit(1))
+    row = session.scalar(select(JobRecord.error).where(JobRecord.status == Q, JobRecord.error.startswith(WAITING)).limit(1))
     return None if row is None else row[len(WAITING) :]
 
 

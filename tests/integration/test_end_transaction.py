@@ -1,4 +1,4 @@
-"""What ``SessionRoute`` does after every endpoint (``end_transaction``, app/storage/db.py), on a real
+"""What ``SessionRoute`` does after every endpoint (``end_transaction``, app/storage/unit_of_work.py), on a real
 PostgreSQL whose connection breaks under a read: a route that caught the error (``/readyz``) has
 answered already, so ending its read must neither raise nor leave the session unusable."""
 
@@ -11,7 +11,8 @@ import pytest
 from sqlalchemy import text
 from sqlalchemy.exc import OperationalError
 
-from app.storage.db import end_transaction, make_engine, make_session_factory
+from app.storage.db import make_engine, make_session_factory
+from app.storage.unit_of_work import end_transaction
 from tests.integration.conftest import PG_ADMIN, Database, postgres_available
 
 

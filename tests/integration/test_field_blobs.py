@@ -21,6 +21,7 @@ from app.services.gridded import NETCDF
 from app.storage.db import make_engine, make_session_factory
 from app.storage.migrate import upgrade
 from app.storage.models import Blob, FieldRecord
+from app.storage.unit_of_work import write
 from tests.integration.conftest import Database, postgres_available
 from tests.integration.real_fields import BOX, TIME, currents_file
 
@@ -38,18 +39,17 @@ def test_the_loser_of_an_identical_upload_race_stores_no_blob(tmp_path: Path) ->
         prepared = NETCDF.build(NETCDF.spec(request, data), data, 250_000)
         answers: dict[str, Any] = {}
         with sessions() as first, sessions() as second:
-            winner, created = store_field(first, prepared, request)  # inserted, not yet committed
-            assert created
+            with write(first):  # as a job's inline field: committed with the caller's writes, when this block leaves
+                winner, created = store_field(first, prepared, request)  # inserted, not yet committed
+                assert created
 
-            def race() -> None:
-                answers["loser"] = store_field(second, prepared, request)
-                second.commit()
+                def race() -> None:
+                    answers["loser"] = store_field(second, prepared, request)  # its own write block: committed
 
-            thread = threading.Thread(target=race)
-            thread.start()
-            thread.join(1.0)
-            assert thread.is_alive(), "the second insert should wait on the unique spec hash"
-            first.commit()
+                thread = threading.Thread(target=race)
+                thread.start()
+                thread.join(1.0)
+                assert thread.is_alive(), "the second insert should wait on the unique spec hash"
             thread.join(30)
             assert not thread.is_alive()
         loser, loser_created = answers["loser"]

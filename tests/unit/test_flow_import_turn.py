@@ -41,7 +41,6 @@ def test_a_request_waiting_for_an_import_leaves_the_write_turn_free(tmp_path: Pa
     data = write_currents(tmp_path / "currents.nc").read_bytes()
     with sessions() as session:
         record, _ = create_upload_field(session, Settings(), {"bbox": [-45.5, -27.5, -44.5, -27.0], "time": "2024-03-01T11:00"}, data)
-        session.commit()
         field_id = record.id
     _flows.clear()  # as in a fresh process: the first request imports it
     flows: list[object] = []

@@ -9,9 +9,6 @@ from fastapi import APIRouter, status
 from app.api.deps import RoutesDep, SessionDep, SessionRoute, SettingsDep
 from app.schemas.jobs import BatchCreate, BatchCreated, BatchPublic
 from app.services import batches as svc
-from app.services.errors import NotFound
-from app.storage import queue
-from app.storage.models import BatchRecord
 
 router = APIRouter(prefix="/v1/batches", tags=["batches"], route_class=SessionRoute)
 
@@ -19,7 +16,6 @@ router = APIRouter(prefix="/v1/batches", tags=["batches"], route_class=SessionRo
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=BatchCreated)
 def submit_batch(body: BatchCreate, session: SessionDep, settings: SettingsDep) -> Any:
     batch, jobs = svc.submit_batch(session, settings, body)
-    session.commit()
     return {"id": batch.id, "status": "queued", "job_ids": [j.id for j in jobs]}
 
 
@@ -34,8 +30,4 @@ def get_batch(batch_id: str, session: SessionDep, routes: RoutesDep) -> Any:
 def cancel_batch(batch_id: str, session: SessionDep, routes: RoutesDep) -> Any:
     """Cancel every queued and running job of the batch in one transaction: queued ones at once,
     running ones within a second or two (their workers stop them). Finished jobs stay as they are."""
-    if session.get(BatchRecord, batch_id) is None:
-        raise NotFound("batch", batch_id)
-    queue.cancel_batch(session, batch_id)
-    session.commit()
-    return svc.get_batch(session, batch_id, routes)
+    return svc.cancel_batch(session, batch_id, routes)

@@ -10,7 +10,6 @@ from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
-from sqlalchemy.orm import Session
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
@@ -30,7 +29,6 @@ from app.services import gridded
 from app.services.departures import field_departures
 from app.services.fields import MAX_GRID_SAMPLES
 from app.services.limits import check_obstacles
-from app.storage.models import FieldRecord
 
 router = APIRouter(prefix="/v1/fields", tags=["fields"], route_class=SessionRoute)
 
@@ -119,12 +117,6 @@ async def _upload_request(request: Request, max_bytes: int) -> tuple[dict[str, A
     return fields, data
 
 
-def _commit(session: Session, work: Callable[[], tuple[FieldRecord, bool]]) -> tuple[FieldRecord, bool]:
-    record, created = work()
-    session.commit()
-    return record, created
-
-
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
@@ -143,7 +135,7 @@ async def create_field(request: Request, session: SessionDep, settings: Settings
     then served from the snapshot index). Multipart: a NetCDF upload (file, bbox, time, depth).
     Imports and downloads run in the threadpool, never on the event loop.
     """
-    work: Callable[[], tuple[FieldRecord, bool]]
+    work: Callable[[], svc.Created]
     if media_type(request.headers) == MULTIPART_TYPE:  # as BodyGuard decided: case-insensitive
         fields, data = await _upload_request(request, settings.max_upload_bytes)
         work = partial(gridded.create_upload_field, session, settings, fields, data)
@@ -153,7 +145,7 @@ async def create_field(request: Request, session: SessionDep, settings: Settings
             work = partial(gridded.create_cmems_field, session, settings, body)
         else:
             work = partial(svc.create_field, session, body, "", settings.max_field_samples)
-    record, created = await run_in_threadpool(_commit, session, work)
+    record, created = await run_in_threadpool(work)
     if not created:
         response.status_code = status.HTTP_200_OK
     return svc.field_public(record)

@@ -6,10 +6,9 @@ from typing import Any
 
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
-from sqlalchemy import text
 
 from app.api.deps import SessionDep, SessionRoute, SettingsDep
-from app.storage.queue import live_workers, waiting_reason
+from app.services.health import readiness
 
 router = APIRouter(tags=["health"], route_class=SessionRoute)
 
@@ -25,9 +24,7 @@ def readyz(session: SessionDep, settings: SettingsDep) -> Any:
     """Ready when the database answers and at least one worker has a fresh heartbeat; a worker whose Ray does not
     start is not counted, and the 503 says why (``reason``, as its queued jobs' ``error`` does)."""
     try:
-        session.execute(text("SELECT 1"))
-        workers = live_workers(session, settings.stale_seconds)
-        waiting = None if workers else waiting_reason(session)
+        workers, waiting = readiness(session, settings.stale_seconds)
     except Exception as exc:
         return JSONResponse(status_code=503, content={"status": "unavailable", "database": f"error: {type(exc).__name__}", "workers": 0})
     if workers == 0:

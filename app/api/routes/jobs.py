@@ -14,9 +14,6 @@ from app.schemas.common import MAX_OFFSET, ListOf
 from app.schemas.jobs import CurveOut, JobCreate, JobPublic
 from app.schemas.paths import UNITS, EvaluationOut, EvaluationRequest, PathsOut, PathsRequest
 from app.services import jobs as svc
-from app.services.errors import Conflict
-from app.storage.blobs import OCTET_STREAM, get_blob
-from app.storage.models import JobStatus
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], route_class=SessionRoute)
 
@@ -27,9 +24,7 @@ INLINE_POINTS = 8 * 200
 @router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=JobPublic)
 def submit_job(body: JobCreate, session: SessionDep, settings: SettingsDep) -> Any:
     """Queue a training job; answered only once the job row is committed."""
-    job = svc.submit_job(session, settings, body)
-    session.commit()
-    return svc.job_public(job)
+    return svc.job_public(svc.submit_job(session, settings, body))
 
 
 @router.get("", response_model=ListOf[JobPublic])
@@ -53,11 +48,7 @@ def get_job(job_id: str, session: SessionDep) -> Any:
 @router.delete("/{job_id}", response_model=JobPublic)
 def cancel_job(job_id: str, session: SessionDep, settings: SettingsDep) -> Any:
     """Cancel: a queued job at once, a running one within a second or two. A finished job is returned unchanged."""
-    job = svc.request_cancel(session, job_id)
-    session.commit()
-    if job.status == JobStatus.RUNNING.value:
-        job = svc.wait_until_stopped(session, job_id, settings.cancel_wait_seconds)
-    return svc.job_public(job)
+    return svc.job_public(svc.cancel_job(session, job_id, settings.cancel_wait_seconds))
 
 
 @router.get("/{job_id}/curve", response_model=CurveOut)
@@ -66,14 +57,12 @@ def get_curve(job_id: str, session: SessionDep) -> Any:
     return svc.job_curve(session, svc.get_job(session, job_id))
 
 
-@router.get("/{job_id}/policy", response_class=Response, responses={200: {"content": {OCTET_STREAM: {}}}})
+@router.get("/{job_id}/policy", response_class=Response, responses={200: {"content": {svc.POLICY_MEDIA_TYPE: {}}}})
 def get_policy(job_id: str, session: SessionDep) -> Response:
     """The trained policy as ``.npz`` (format: app/domain/algorithms/policy.py)."""
-    job = svc.get_job(session, job_id)
-    if job.policy_blob_id is None:
-        raise Conflict(f"job {job_id} is {job.status}; it has no policy yet")
+    data = svc.job_policy(session, job_id)
     headers = {"Content-Disposition": f'attachment; filename="policy-{job_id}.npz"'}
-    return Response(get_blob(session, job.policy_blob_id), media_type=OCTET_STREAM, headers=headers)
+    return Response(data, media_type=svc.POLICY_MEDIA_TYPE, headers=headers)
 
 
 @router.post("/{job_id}/paths", response_model=PathsOut, responses=ROUTE_DOCUMENTS)
