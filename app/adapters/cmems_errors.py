@@ -4,7 +4,7 @@
     ├── InvalidInput                   bbox / time / depth / dataset_id / variables unusable -> 422
     └── ServiceUnavailable             CMEMS cannot answer now; ``code`` says why -> 503 (504 for a timeout)
 
-Kept apart from ``app.domain.cmems`` so the HTTP layer can map them without importing the
+Kept apart from ``app.adapters.cmems`` so the HTTP layer can map them without importing the
 ``copernicusmarine`` toolbox (slow to import, and it reconfigures logging).
 """
 

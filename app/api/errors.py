@@ -17,8 +17,8 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel
 from sqlalchemy import exc as sa_exc
 
+from app.adapters.cmems_errors import TIMEOUT, ServiceUnavailable
 from app.api.client_gone import CLIENT_CLOSED, ClientGone
-from app.domain.cmems_errors import TIMEOUT, ServiceUnavailable
 from app.domain.errors import InvalidInput
 from app.services.errors import Conflict, NotFound
 

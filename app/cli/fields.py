@@ -1,8 +1,4 @@
-"""``flowroute field import | fetch``: real current snapshots from a NetCDF file or from CMEMS.
-
-Importing this module also registers the ``"netcdf"`` scenario field loader (via
-``app.domain.cmems``), so ``flowroute train/route/plan`` accept scenarios on real data.
-"""
+"""``flowroute field import | fetch``: real current snapshots from a NetCDF file or from CMEMS (``app.adapters.cmems``)."""
 
 from __future__ import annotations
 
@@ -19,7 +15,7 @@ if TYPE_CHECKING:  # xarray and numba load only when a command runs, so --help s
 
 DEFAULT_MAX_CELLS = 250_000  # app.domain.fields.netcdf.DEFAULT_MAX_CELLS (a test keeps them equal)
 DEFAULT_DATASET = "cmems_mod_glo_phy_anfc_0.083deg_PT1H-m"  # app.domain.cmems.DEFAULT_DATASET (likewise)
-DEFAULT_DEADLINE_S = 120.0  # app.domain.cmems.DEFAULT_DEADLINE_S (likewise)
+DEFAULT_DEADLINE_S = 120.0  # app.adapters.cmems.DEFAULT_DEADLINE_S (likewise)
 
 
 def _bbox_arg(text: str) -> BBox:
@@ -55,7 +51,8 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_fetch(args: argparse.Namespace) -> int:
-    from app.domain.cmems import CmemsRequest, load_cmems_field
+    from app.adapters.cmems import load_cmems_field
+    from app.domain.cmems import CmemsRequest
 
     request = CmemsRequest(
         dataset_id=args.dataset, dataset_version=args.dataset_version, bbox=args.bbox, time=args.time, time_end=args.time_end, depth=args.depth

@@ -157,7 +157,7 @@ class NetcdfSource:
 
 
 class CmemsSource:
-    """A Copernicus Marine snapshot, or a window of them (``app.domain.cmems``): the cached NetCDF is the blob, cut to ``bbox`` on load.
+    """A Copernicus Marine snapshot, or a window of them (``app.adapters.cmems``): the cached NetCDF is the blob, cut to ``bbox`` on load.
 
     The spec carries the snapshot's cache key (dataset, version, snapped box, time step, depth,
     variables) and the requested box; ``time`` is the dataset step the request maps to, and a

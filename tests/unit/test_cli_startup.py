@@ -35,8 +35,9 @@ def test_plan_does_not_import_torch(tmp_path: object) -> None:
 
 
 def test_written_out_names_match_the_enums() -> None:
+    from app.adapters.cmems import DEFAULT_DEADLINE_S
     from app.domain.algorithms.training import Algorithm
-    from app.domain.cmems import DEFAULT_DATASET, DEFAULT_DEADLINE_S
+    from app.domain.cmems import DEFAULT_DATASET
     from app.domain.export import RouteFormat
     from app.domain.fields.netcdf import DEFAULT_MAX_CELLS
     from app.domain.navigation.rewards import Reward

@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from app.domain.cmems import SURFACE_DEPTH, CmemsRequest, fetch_cmems, load_cmems_field
-from app.domain.cmems_errors import ServiceUnavailable
+from app.adapters.cmems import fetch_cmems, load_cmems_field
+from app.adapters.cmems_errors import ServiceUnavailable
+from app.domain.cmems import SURFACE_DEPTH, CmemsRequest
 from app.domain.errors import InvalidInput
 from tests.unit.currents_files import write_currents
 
@@ -245,8 +246,9 @@ import json, socket, sys, time
 def no_dns(*args, **kwargs):
     raise socket.gaierror(-2, "Name or service not known")
 socket.getaddrinfo = no_dns  # this process has no network at all
-from app.domain.cmems import CmemsRequest, fetch_cmems
-from app.domain.cmems_errors import ServiceUnavailable
+from app.adapters.cmems import fetch_cmems
+from app.domain.cmems import CmemsRequest
+from app.adapters.cmems_errors import ServiceUnavailable
 started = time.monotonic()
 try:
     fetch_cmems(CmemsRequest(bbox=(-50, -30, -40, -25), time="2024-03-01T12:00Z"), sys.argv[1], **json.loads(sys.argv[2]))

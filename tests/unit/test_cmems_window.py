@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from app.domain.cmems import CmemsRequest, fetch_cmems, load_cmems_field
+from app.adapters.cmems import fetch_cmems, load_cmems_field
+from app.domain.cmems import CmemsRequest
 from app.domain.errors import InvalidInput
 from app.domain.fields.netcdf import unix_seconds
 from tests.unit.currents_files import truth, write_currents

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import app.domain.cmems  # noqa: F401  (registers the "netcdf" scenario field loader)
 from app.cli import main
 from app.domain.errors import InvalidInput
 from app.domain.experiments import load_scenario

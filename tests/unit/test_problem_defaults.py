@@ -6,7 +6,6 @@ from pathlib import Path
 
 import pytest
 
-import app.domain.cmems  # noqa: F401  (registers the "netcdf" scenario field loader)
 from app.domain.experiments import load_scenario, parse_scenario
 from app.domain.navigation.defaults import problem_defaults
 

@@ -1,0 +1,1 @@
+"""Adapters to the world outside: services call them; the domain never does."""
