@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -126,11 +127,13 @@ def closed_form(flow: LambField, pts: np.ndarray, times: np.ndarray) -> np.ndarr
     return out
 
 
-def brute_force(world: World, h: float, start: tuple[int, int], max_moves: int) -> float:
-    """Exact least effort over every 8-neighbour lattice path of at most ``max_moves`` moves.
+def brute_force(world: World, h: float, start: tuple[int, int], max_moves: int, arrive_by: float = math.inf) -> float:
+    """Exact least effort over every 8-neighbour lattice path of at most ``max_moves`` moves (that reaches
+    the goal by ``arrive_by`` s), around the world's obstacles.
 
-    States (node, a, b): a axial and b diagonal moves so far fix the time exactly,
-    ``(a + b sqrt 2) h / V``. Efforts from the NumPy closed form (not the kernels).
+    The first leg may go straight to any node within 2 cells, as the planner's entry legs do. States (node, a, b, c):
+    a axial and b diagonal moves and c knight's entry legs so far fix the time exactly, ``(a + b sqrt 2 + c sqrt 5) h / V``.
+    Efforts from the NumPy closed form (not the kernels).
     """
     flow = world.flow
     b_ = world.bounds
@@ -155,30 +158,47 @@ def brute_force(world: World, h: float, start: tuple[int, int], max_moves: int) 
             acc += ((heading - uv) ** 2).sum(axis=1)
         return acc * dur / 8
 
-    best: dict[tuple[int, int], np.ndarray] = {}
-    init = np.full(nx * ny, np.inf)
-    init[start[1] * nx + start[0]] = 0.0
-    best[(0, 0)] = init
+    best: dict[tuple[int, int, int], np.ndarray] = {}
+    first = start[1] * nx + start[0]
+    best[(0, 0, 0)] = np.full(nx * ny, np.inf)
+    best[(0, 0, 0)][first] = 0.0
+    for di in range(-2, 3):
+        for dj in range(-2, 3):
+            i, j = start[0] + di, start[1] + dj
+            n = j * nx + i
+            if (di, dj) == (0, 0) or not (0 <= i < nx and 0 <= j < ny) or world.segment_blocked(nodes[first], nodes[n]):
+                continue
+            key = {1: (1, 0, 0), 2: (0, 1, 0), 4: (2, 0, 0), 5: (0, 0, 1), 8: (0, 2, 0)}[di * di + dj * dj]
+            arr = best.setdefault(key, np.full(nx * ny, np.inf))
+            arr[n] = min(arr[n], float(effort(nodes[first][None], nodes[n][None], 0.0)[0]))
     answer = math.inf
     near = np.hypot(*(nodes - goal).T) <= 2 * h + 1e-9
+    free = ~world.obstacles.is_blocked(nodes)
+    near &= free & np.array([not world.segment_blocked(p, goal) for p in nodes])
+    open_move = np.array([[not world.segment_blocked(p, p + h * np.array(m, dtype=np.float64)) for m in moves] for p in nodes])
     for total in range(max_moves + 1):
-        for a in range(total + 1):
-            b = total - a
-            cur = best.get((a, b))
-            if cur is None:
+        for a, c in itertools.product(range(total + 1), (0, 1)):
+            b = total - a - c
+            cur = best.get((a, b, c))
+            if b < 0 or cur is None:
                 continue
-            t = (a + b * math.sqrt(2)) * h / speed
+            t = (a + b * math.sqrt(2) + c * math.sqrt(5)) * h / speed
             live = np.flatnonzero(np.isfinite(cur))
             leg = live[near[live]]
+            leg = leg[t + np.hypot(*(nodes[leg] - goal).T) / speed <= arrive_by]
             if len(leg):
                 answer = min(answer, float(np.min(cur[leg] + effort(nodes[leg], np.repeat(goal[None], len(leg), 0), t))))
-            for dx, dy in moves:
-                i, j = live % nx + dx, live // nx + dy
-                ok = (i >= 0) & (j >= 0) & (i < nx) & (j < ny)
-                src, dst = live[ok], (j * nx + i)[ok]
-                key = (a + 1, b) if dx == 0 or dy == 0 else (a, b + 1)
-                if key[0] + key[1] > max_moves:
+            for key, group in (((a + 1, b, c), range(4)), ((a, b + 1, c), range(4, 8))):
+                if sum(key) > max_moves:
                     continue
+                src_dst = []
+                for m in group:
+                    i, j = live % nx + moves[m][0], live // nx + moves[m][1]
+                    ok = (i >= 0) & (j >= 0) & (i < nx) & (j < ny) & open_move[live, m]
+                    ok[ok] &= free[(j * nx + i)[ok]]
+                    src_dst.append((live[ok], (j * nx + i)[ok]))
+                src = np.concatenate([sd[0] for sd in src_dst])
+                dst = np.concatenate([sd[1] for sd in src_dst])
                 cost = cur[src] + effort(nodes[src], nodes[dst], t)
                 arr = best.setdefault(key, np.full(nx * ny, np.inf))
                 np.minimum.at(arr, dst, cost)
@@ -196,6 +216,25 @@ def test_timed_planner_is_within_two_percent_of_brute_force(drift: tuple[float, 
     assert route.reached
     assert route.effort == pytest.approx(exact, rel=0.02)
     # The route's own accounting is the time-integrated effort of its points.
+    assert route.effort == pytest.approx(world.polyline_effort(route.points), rel=1e-9)
+
+
+def test_arrive_by_around_an_island_is_the_brute_force_optimum() -> None:
+    """A deadline 1.2 x the shortest time around an island: the least-effort route sails north of it and arrives late,
+    so the answer is the cheapest route through the gap south of it. With the straight line to the goal as the bound on
+    the time left, labels that could never arrive in time filled the nodes' fronts: 38.8 against 28.5."""
+    flow = LambField(Bounds(0, 24, 0, 24), (Vortex(6, 8, 4, 30, 0.5, 0.0), Vortex(18, 16, 3, -20)))
+    island = np.array([[11.0, 2.0], [13.0, 2.0], [13.0, 18.0], [11.0, 18.0]])
+    world = World(flow, (22.0, 12.0), Vessel(speed=1.0, step_length=8.0), polygons=(island,))
+    planner = TimedPlanner(world, TimedConfig(cell_fraction=0.25, reach=1))
+    start = np.array([2.0, 12.0])
+    free = planner.route(start)
+    deadline = 32.0  # 1.2 x the shortest route's 26.6 s
+    assert free.reached and free.time > deadline
+    route = planner.route(start, arrive_by=deadline)
+    exact = brute_force(world, planner.cell, (1, 6), 16, deadline)
+    assert route.reached and route.time <= deadline
+    assert route.effort == pytest.approx(exact, rel=0.02)
     assert route.effort == pytest.approx(world.polyline_effort(route.points), rel=1e-9)
 
 

@@ -16,8 +16,9 @@ arrival time). On small drifting-vortex cases that front gives the exact optimum
 search over (x, y, t) states (tests); a tolerance of one cell's crossing time already lost 11 %.
 
 A vessel that chooses its speed tries every edge at every speed whose through-water need stays within
-its limit (labels differ in time, the front keeps them); ``arrive_by`` bounds the search itself, and
-a deadline that cannot be met is answered with the earliest arrival (the same search ordered by time).
+its limit (labels differ in time, the front keeps them); ``arrive_by`` bounds the search itself (a label
+goes once its time plus ``_time_to_go``, the shortest free lattice path left at the top speed, passes it),
+and a deadline that cannot be met is answered with the earliest arrival (the same search ordered by time).
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ EDGE_UNKNOWN, EDGE_FREE, EDGE_BLOCKED = 0, 1, 2
 SEARCH_DONE, SEARCH_FULL, SEARCH_CANCELLED = 0, 1, 2
 LABEL_BYTES = 40
 """Memory of one label: node, time and parent (8 bytes each) and its heap slot (key and value)."""
+_NO_BOUND = np.zeros(0)
+"""``to_go`` of a search without a deadline (never read)."""
 CANCEL_EVERY = 4096
 """Expansions between two looks at the cancel flag."""
 
@@ -94,11 +97,72 @@ def _grow(a, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels, cancel, deadline, by_time):  # type: ignore[no-untyped-def]
+def _time_to_go(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, coll_spacing):  # type: ignore[no-untyped-def]
+    """Seconds from each lattice node to the goal along the shortest free lattice path at the vessel's top speed
+    (inf where none): a backward Dijkstra on ground metres, over the same edges (and collision cache) as the search.
+
+    A lower bound on any route's time left that is exact where the fastest route is feasible: a looser one (the
+    straight line over the frame's largest scale) let labels that cannot make a deadline crowd out, at a node's
+    front, the ones that could."""
+    n_speeds = int(w.params[k.P_N_SPEEDS])
+    top = 0.0
+    for si in range(n_speeds):
+        top = max(top, w.dirs[si * k.N_DIRS, 2])
+    n_off = offsets.shape[0]
+    dist = np.full(nx * ny, np.inf)
+    hk = np.empty(nx * ny * 4 + 16)
+    hv = np.empty(nx * ny * 4 + 16, dtype=np.int64)
+    size = 0
+    for n in range(nx * ny):
+        if near_goal[n]:
+            x = x0 + (n % nx) * h
+            y = y0 + (n // nx) * h
+            dist[n] = k.ground_length(w, y, goal_y, math.hypot(goal_x - x, goal_y - y)) / top
+            if size >= hk.shape[0]:
+                hk = _grow(hk, 2 * size)
+                hv = _grow(hv, 2 * size)
+            size = _heap_push(hk, hv, size, dist[n], n)
+    while size > 0:
+        d, v, size = _heap_pop(hk, hv, size)
+        if d > dist[v]:
+            continue
+        vi = v % nx
+        vj = v // nx
+        vx = x0 + vi * h
+        vy = y0 + vj * h
+        for o in range(n_off):
+            ui = vi - offsets[o, 0]
+            uj = vj - offsets[o, 1]
+            if ui < 0 or uj < 0 or ui >= nx or uj >= ny:
+                continue
+            u = uj * nx + ui
+            if not free[u]:
+                continue
+            length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
+            uy = y0 + uj * h
+            du = d + k.ground_length(w, uy, vy, length) / top
+            if du >= dist[u]:
+                continue
+            e = u * n_off + o
+            if edges[e] == EDGE_UNKNOWN:
+                n_samples = max(1, math.ceil(length / coll_spacing))
+                edges[e] = EDGE_BLOCKED if k.segment_blocked(w, x0 + ui * h, uy, vx, vy, n_samples) else EDGE_FREE
+            if edges[e] == EDGE_BLOCKED:
+                continue
+            dist[u] = du
+            if size >= hk.shape[0]:
+                hk = _grow(hk, 2 * size)
+                hv = _grow(hv, 2 * size)
+            size = _heap_push(hk, hv, size, du, u)
+    return dist
+
+
+@njit(cache=True, nogil=True)
+def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels, cancel, deadline, to_go, by_time):  # type: ignore[no-untyped-def]
     """Forward search from (sx, sy) leaving at ``t_dep``, each edge at each of the vessel's speeds whose
     through-water need stays within its limit (``k.feasible_effort``); no label arrives after ``deadline``
-    (a label is dropped when its time plus a lower bound on the time left, the straight distance to the goal at the
-    top speed, passes it).
+    (a label is dropped when its time plus ``to_go`` at its node, ``_time_to_go``'s lower bound on the time left,
+    passes it; ``to_go`` may be empty without a deadline).
     ``by_time``: labels are ordered by arrival time instead of effort (the earliest arrival; its "effort" is that time).
 
     Returns (chain of lattice nodes from the entry to the last node before the goal, effort,
@@ -109,15 +173,6 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
     the vessel's speeds, entry leg first, goal leg last) come as the seventh value.
     """
     n_speeds = int(w.params[k.P_N_SPEEDS])
-    top = 0.0
-    for si in range(n_speeds):
-        top = max(top, w.dirs[si * k.N_DIRS, 2])
-    # A lower bound on the seconds left from a node: its straight frame distance to the goal, over the largest
-    # scale factor (no route has fewer ground metres than frame metres / k_max), at the top speed.
-    k_max = 0.0
-    for i in range(k.P_KTABLE, w.params.shape[0]):
-        k_max = max(k_max, w.params[i])
-    per_frame_metre = 1.0 / (k_max * top)
     bounded = deadline < np.inf
     n_nodes = nx * ny
     n_off = offsets.shape[0]
@@ -152,7 +207,7 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             for si in range(n_speeds):
                 sp = w.dirs[si * k.N_DIRS, 2]
                 tx = t_dep + glen / sp
-                if bounded and tx + math.hypot(goal_x - x, goal_y - y) * per_frame_metre > deadline:
+                if bounded and tx + to_go[n] > deadline:
                     continue
                 ex = k.feasible_effort(w, sx, sy, x, y, t_dep, sp)
                 if ex < 0.0:
@@ -241,7 +296,7 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
             vy = y0 + vj * h
             glen = k.ground_length(w, uy, vy, length)
-            left = math.hypot(goal_x - (x0 + vi * h), goal_y - vy) * per_frame_metre if bounded else 0.0
+            left = to_go[v] if bounded else 0.0
             for si in range(n_speeds):
                 sp = w.dirs[si * k.N_DIRS, 2]
                 tv = tu + glen / sp
@@ -318,6 +373,18 @@ class TimedPlanner:
         self.edges = np.zeros(len(nodes) * len(self.offsets), dtype=np.int8)
         self.last_expanded = 0
         self.last_stored = 0
+        self._to_go: FloatArray | None = None
+
+    def time_to_go(self) -> FloatArray:
+        """``_time_to_go`` per node (s), computed on the first deadline and shared by every later search."""
+        if self._to_go is None:
+            w = self.world
+            b = w.bounds
+            self._to_go = _time_to_go(
+                w.arrays, b.x_min, b.y_min, self.cell, self.nx, self.ny, self.offsets, self.free, self.edges,
+                float(w.goal[0]), float(w.goal[1]), self.near_goal, w.collision_spacing,
+            )  # fmt: skip
+        return self._to_go
 
     def route(
         self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
@@ -377,7 +444,8 @@ class TimedPlanner:
         chain, effort, arrival, expanded, stored, status, legs = _timed_search(
             w.arrays, b.x_min, b.y_min, self.cell, self.nx, self.ny, self.offsets, self.free, self.edges,
             float(w.goal[0]), float(w.goal[1]), self.near_goal, s[0], s[1], t0, tol, self.config.front, w.collision_spacing,
-            self.config.max_labels, (cancel or CancelFlag()).flag, deadline, by_time,
+            self.config.max_labels, (cancel or CancelFlag()).flag, deadline,
+            self.time_to_go() if deadline < math.inf else _NO_BOUND, by_time,
         )  # fmt: skip
         self.last_expanded = int(expanded)
         self.last_stored = int(stored)
