@@ -9,8 +9,8 @@ from datetime import timedelta
 from pathlib import Path
 
 import pytest
-from sqlalchemy import select, text
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy import select, text, update
+from sqlalchemy.exc import IntegrityError, StatementError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.storage import queue
@@ -117,6 +117,27 @@ def test_the_database_refuses_statuses_outside_the_lifecycle(sessions: sessionma
         session.execute(text("UPDATE jobs SET status = 'paused'"))
     with pytest.raises(IntegrityError), sessions.begin() as session:
         session.execute(text("UPDATE jobs SET status = 'running', worker_id = NULL"))
+
+
+def test_a_forbidden_transition_is_refused_and_moves_nothing(sessions: sessionmaker[Session]) -> None:
+    done, running = add_jobs(sessions, 2)
+    first = claim(sessions)
+    assert first is not None and first[0] == done
+    with sessions.begin() as session:
+        assert queue.finish(session, "w", first, JobStatus.SUCCEEDED)
+    second = claim(sessions)
+    assert second is not None and second[0] == running
+    with pytest.raises(queue.ForbiddenTransition, match="succeeded -> queued"), sessions.begin() as session:
+        job = session.get(JobRecord, done)
+        assert job is not None
+        job.status = JobStatus.QUEUED  # an ORM write obeys the table too
+    with pytest.raises(queue.ForbiddenTransition, match="running -> running"), sessions.begin() as session:
+        queue.finish(session, "w", second, JobStatus.RUNNING)
+    with pytest.raises(StatementError, match="paused"), sessions.begin() as session:
+        session.execute(update(JobRecord).where(JobRecord.id == running).values(status="paused"))  # not a JobStatus: never sent
+    with sessions() as session:
+        assert {job_id: status for job_id, status in session.execute(select(JobRecord.id, JobRecord.status))} == {done: "succeeded", running: "running"}
+        assert session.execute(text("SELECT status FROM jobs WHERE id = :id"), {"id": done}).scalar_one() == "succeeded"
 
 
 def test_transition_table() -> None:
