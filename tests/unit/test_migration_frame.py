@@ -5,6 +5,7 @@ x = R cos(lat0) dlon, y = R dlat), then upgraded; on SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
+import ast
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -20,10 +21,11 @@ from app.storage.blobs import put_blob
 from app.storage.checkpoints import checkpoint_blob_id
 from app.storage.db import make_engine, make_session_factory
 from app.storage.migrate import upgrade
-from app.storage.models import Blob, FieldRecord, JobRecord
+from app.storage.models import BatchRecord, Blob, FieldRecord, JobRecord
 from tests.integration.conftest import Database, postgres_available
 from tests.unit.currents_files import write_currents
 
+MIGRATION = Path(__file__).resolve().parents[2] / "app/storage/migrations/versions/0004_conformal_frame.py"
 OLD_R = 6_371_008.8
 GOAL = (-44.5, -26.9)
 START = (-45.6, -27.7)
@@ -82,10 +84,14 @@ def test_old_frame_rows_are_moved_to_the_conformal_frame_and_learned_jobs_retrai
         common = {"field_id": "f", "algorithm": "qlearning", "reward": "energy", "episodes": 100, "seed": 0, "vessel": {"speed": 1.0, "step_length": 5000.0},
                   "hyperparameters": {}, "max_steps": 200, "goal": old_xy(GOAL, lon0, lat0)[0], "obstacles": [old_xy(ISLAND, lon0, lat0)]}  # fmt: skip
         policy, curve = put_blob(session, "policy", b"old policy"), put_blob(session, "curve", b"old curve")
+        session.add(BatchRecord(id="b", field_id="f", spec={}))
+        session.flush()
         add_job_at_0003(session, id="learned", status="succeeded", attempts=1, episodes_done=100, env_steps=5000, goal_rate=1.0,
-                        policy_blob_id=policy, curve_blob_id=curve, **common)  # fmt: skip
+                        policy_blob_id=policy, curve_blob_id=curve, batch_id="b", **common)  # fmt: skip
         add_job_at_0003(session, id="failed", status="failed", attempts=3, error="boom", **common)
-        session.add(Blob(id=checkpoint_blob_id("learned"), kind="checkpoint", content_type="application/octet-stream", size=3, data=b"old"))
+        add_job_at_0003(session, id="running", status="running", attempts=2, worker_id="w", episodes_done=40, **common)
+        for job_id in ("learned", "running"):
+            session.add(Blob(id=checkpoint_blob_id(job_id), kind="checkpoint", content_type="application/octet-stream", size=3, data=b"old"))
 
     upgrade(engine)
 
@@ -94,22 +100,29 @@ def test_old_frame_rows_are_moved_to_the_conformal_frame_and_learned_jobs_retrai
         assert field is not None
         assert field.bounds == pytest.approx(prepared.flow.bounds.to_dict())
         assert field.grid_shape == [prepared.flow.y.size, prepared.flow.x.size]  # type: ignore[attr-defined]
-        assert field.v_fm < 9.0
+        assert field.v_fm == pytest.approx(prepared.flow.max_speed(), rel=1e-6)  # type: ignore[attr-defined]  # the native nodes' peak, as the import finds it
+        assert field.geo == pytest.approx({"lon0": lon0, "lat0": lat0})
         assert frame.to_lonlat(np.asarray(field.spec["starts"]))[0] == pytest.approx(START, abs=1e-9)
-        for job_id in ("learned", "failed"):
-            job = session.get(JobRecord, job_id)
-            assert job is not None
+        jobs = {job.id: job for job in session.scalars(select(JobRecord))}
+        (copy_id,) = set(jobs) - {"learned", "failed", "running"}
+        for job in jobs.values():
             assert frame.to_lonlat(np.asarray([job.goal]))[0] == pytest.approx(GOAL, abs=1e-9)
             assert frame.to_lonlat(np.asarray(job.obstacles[0])) == pytest.approx(np.asarray(ISLAND), abs=1e-9)
-        learned, failed = session.get(JobRecord, "learned"), session.get(JobRecord, "failed")
-        assert learned is not None and failed is not None
-        assert (learned.status, learned.attempts, learned.episodes_done, learned.policy_blob_id, learned.curve_blob_id) == (
-            "queued",
-            0,
-            0,
-            None,
-            None,
-        )
+        learned, copy, failed, running = (jobs[k] for k in ("learned", copy_id, "failed", "running"))
+        # a finished job never changes status: it keeps its record, loses the policy, and leaves its batch to a queued copy
+        assert (learned.status, learned.attempts, learned.policy_blob_id, learned.curve_blob_id, learned.batch_id) == ("succeeded", 1, None, None, None)
+        assert learned.error is not None and copy_id in learned.error
+        assert (copy.status, copy.attempts, copy.episodes_done, copy.policy_blob_id, copy.batch_id, copy.worker_id) == ("queued", 0, 0, None, "b", None)
+        assert (copy.algorithm, copy.seed, copy.episodes, copy.vessel, copy.max_steps) == ("qlearning", 0, 100, common["vessel"], 200)
+        assert (running.status, running.attempts, running.episodes_done, running.worker_id) == ("queued", 0, 0, None)  # running -> queued
         assert (failed.status, failed.attempts, failed.error) == ("failed", 3, "boom")
         remaining = set(session.scalars(select(Blob.id)))
-        assert remaining == {blob}  # the old policy, curve and checkpoint are gone; the field's NetCDF stays
+        assert remaining == {blob}  # the old policy, curve and checkpoints are gone; the field's NetCDF stays
+
+
+def test_the_migration_is_frozen() -> None:
+    """0004 imports no live code: the product's import may change without changing what the revision did."""
+    tree = ast.parse(MIGRATION.read_text())
+    modules = [node.module or "" for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)]
+    modules += [alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names]
+    assert modules and not [m for m in modules if m == "app" or m.startswith("app.")]
