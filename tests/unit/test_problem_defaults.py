@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -38,6 +39,8 @@ def test_basin_defaults_follow_the_grid() -> None:
     b = scenario.flow.bounds
     assert scenario.world.max_steps == d.max_steps >= 1.5 * (b.width + b.height) / d.step_length
     assert d.grid_x * d.grid_y <= 250_000 and d.grid_x > 35 and d.grid_y > 35
+    # One-step cells (122 x 299 here): 1.5-step cells were 1-3 across the 30-100 km currents the routes ride.
+    assert (d.grid_x, d.grid_y) == (math.ceil(b.width / d.step_length), math.ceil(b.height / d.step_length))
     assert d.episodes > 20_000
 
 

@@ -12,9 +12,13 @@ coarser than 1/12 degree data (8-9 km) and than a 100 km-wide western boundary c
   episode's length for no new information.
 - **max_steps** = 1.5 x (width + height) / step, at least 200: a route along two sides of the
   box with half again as much for detours, so no reasonable route is cut.
-- **tabular grid**: cells of ``CELL_STEPS`` steps along each axis (at least 35 x 35, at most
-  1000 per axis), so a cell holds about one decision, as the paper's 3.4 x 2.9 m cells do for
-  its 3 m step.
+- **tabular grid**: cells of ``CELL_STEPS`` (1) step along each axis (at least 35 x 35, at most
+  1000 per axis), so a cell holds one decision, as the paper's 3.4 x 2.9 m cells do for its
+  3 m step, and a step along an axis always leaves its cell. On the whole GLORYS box the
+  currents the best routes ride are 30-100 km wide: cells of 1.5 steps (28 km) put one to
+  three across them and the greedy routes drifted a cell off them (Q-learning, 2 seeds: worst
+  start 1.25 and 1.40, mean 1.21 and 1.27); one-step cells gave 1.17 and 1.23, mean 1.15 and
+  1.18; 0.75-step cells left a start unreached at the episode cap (bench_basin, docs).
 - **episodes**: 20,000 per 35 x 35 = 1,225 cells (the paper's visits per cell), at most
   ``MAX_EPISODES``; a tabular learner with ``time_bins`` bins gets that many times as many
   (``tabular_episodes``), the same visits per state. Its table starts at 0 against negative
@@ -39,7 +43,7 @@ PAPER_MAX_STEPS = 200
 PAPER_GRID = 35
 PAPER_EPISODES = 20_000
 STEP_CELLS = 2.0
-CELL_STEPS = 1.5
+CELL_STEPS = 1.0
 MAX_GRID = 1000
 MAX_EPISODES = 200_000
 MAX_GRID_CELLS = 250_000  # the service's default cap on a Q-table (FLOWROUTE_MAX_GRID_CELLS)
