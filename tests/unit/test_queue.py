@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import logging
 import uuid
-from collections.abc import Iterator
 from datetime import timedelta
-from pathlib import Path
 
 import pytest
 from sqlalchemy import select, text, update
@@ -14,27 +12,16 @@ from sqlalchemy.exc import IntegrityError, StatementError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.storage import queue
-from app.storage.db import make_engine, make_session_factory
-from app.storage.migrate import upgrade
 from app.storage.models import BatchRecord, FieldRecord, JobRecord, JobStatus, WorkerRecord, utcnow
-from tests.integration.conftest import Database, postgres_available
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
-def sessions(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[sessionmaker[Session]]:
+@pytest.fixture
+def sessions(migrated: sessionmaker[Session]) -> sessionmaker[Session]:
     """The real migrations on a SQLite file, or on a PostgreSQL schema of its own (the claim's
-    ``FOR UPDATE SKIP LOCKED`` path)."""
-    if request.param == "postgresql" and not postgres_available():
-        pytest.skip("PostgreSQL at 127.0.0.1:5432 is unreachable")
-    db = Database(request.param, tmp_path)
-    request.addfinalizer(db.drop)
-    engine = make_engine(db.url)
-    upgrade(engine)
-    factory = make_session_factory(engine)
-    with factory.begin() as session:
+    ``FOR UPDATE SKIP LOCKED`` path), with one field for the jobs."""
+    with migrated.begin() as session:
         session.add(FieldRecord(id="f", spec_hash="h", name="f", source="lamb", spec={}, bounds={}, grid_shape=[2, 2], v_fm=1.0))
-    yield factory
-    engine.dispose()
+    return migrated
 
 
 def add_jobs(sessions: sessionmaker[Session], n: int, batch: str | None = None, start: int = 0) -> list[str]:

@@ -7,7 +7,6 @@ from __future__ import annotations
 import ast
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,25 +17,12 @@ from app.storage.db import make_engine, make_session_factory
 from app.storage.migrate import upgrade
 from app.storage.models import WorkerRecord
 from app.storage.unit_of_work import HeldTransaction, PendingWrites, compute, read, write
-from tests.integration.conftest import Database, postgres_available
 
 APP = Path(__file__).resolve().parents[2] / "app"
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
-def sessions(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[sessionmaker[Session]]:
-    if request.param == "postgresql" and not postgres_available():
-        pytest.skip("PostgreSQL at 127.0.0.1:5432 is unreachable")
-    db = Database(request.param, tmp_path)
-    request.addfinalizer(db.drop)
-    engine = make_engine(db.url)
-    upgrade(engine)
-    yield make_session_factory(engine)
-    engine.dispose()
-
-
-def workers(sessions: sessionmaker[Session]) -> int:
-    with sessions() as session:
+def workers(migrated: sessionmaker[Session]) -> int:
+    with migrated() as session:
         return int(session.scalar(select(func.count()).select_from(WorkerRecord)) or 0)
 
 
@@ -44,8 +30,8 @@ def worker(name: str) -> WorkerRecord:
     return WorkerRecord(id=name, host="h", pid=1)
 
 
-def test_a_read_that_wrote_is_refused_and_rolled_back(sessions: sessionmaker[Session]) -> None:
-    with sessions() as session:
+def test_a_read_that_wrote_is_refused_and_rolled_back(migrated: sessionmaker[Session]) -> None:
+    with migrated() as session:
         with pytest.raises(PendingWrites), read(session):
             session.add(worker("w"))
         assert not session.in_transaction()
@@ -54,11 +40,11 @@ def test_a_read_that_wrote_is_refused_and_rolled_back(sessions: sessionmaker[Ses
         session.add(worker("x"))  # a write outside any block ...
         with pytest.raises(PendingWrites):
             compute(session)  # ... is not ended as a read before slow work
-    assert workers(sessions) == 0
+    assert workers(migrated) == 0
 
 
-def test_nested_blocks_commit_once_when_the_outermost_leaves(sessions: sessionmaker[Session]) -> None:
-    with sessions() as session:
+def test_nested_blocks_commit_once_when_the_outermost_leaves(migrated: sessionmaker[Session]) -> None:
+    with migrated() as session:
         with write(session):
             with write(session):
                 session.add(worker("inner"))
@@ -73,12 +59,12 @@ def test_nested_blocks_commit_once_when_the_outermost_leaves(sessions: sessionma
             session.flush()
             raise ValueError("a use case that fails half way")
         assert not session.in_transaction()
-    with sessions() as other:
+    with migrated() as other:
         assert {w.id for w in other.scalars(select(WorkerRecord))} == {"inner", "outer"}
 
 
-def test_slow_work_inside_a_block_is_refused(sessions: sessionmaker[Session]) -> None:
-    with sessions() as session:
+def test_slow_work_inside_a_block_is_refused(migrated: sessionmaker[Session]) -> None:
+    with migrated() as session:
         for block in (read, write):
             with block(session):
                 session.execute(text("SELECT 1"))
