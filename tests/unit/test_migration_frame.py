@@ -6,6 +6,7 @@ x = R cos(lat0) dlon, y = R dlat), then upgraded; on SQLite and PostgreSQL."""
 from __future__ import annotations
 
 import ast
+import importlib.util
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -126,3 +127,33 @@ def test_the_migration_is_frozen() -> None:
     modules = [node.module or "" for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)]
     modules += [alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names]
     assert modules and not [m for m in modules if m == "app" or m.startswith("app.")]
+
+
+def _migration() -> Any:
+    spec = importlib.util.spec_from_file_location("migration_0004", MIGRATION)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize(
+    ("file", "request_"),
+    [
+        ({}, {"time": "2024-03-01T11:00:00Z"}),
+        ({}, {"time": "2024-03-01T10:20:00Z", "depth": 3.0}),
+        ({}, {"time_start": "2024-03-01T10:00:00Z", "time_end": "2024-03-01T11:30:00Z"}),
+        ({"lon360": True, "descending_lat": True, "packed": True, "land": [(-45.0, -27.0)]}, {"time": "2024-03-01T12:00:00Z"}),
+        ({"times": ("2024-03-01T11:00",), "time_dim": False, "depths": None}, {}),
+    ],
+)
+def test_the_frozen_import_keeps_the_nodes_the_product_keeps(tmp_path: Path, file: dict[str, Any], request_: dict[str, Any]) -> None:
+    """The migration's copy of the node selection gives the live import's grid and peak speed (time, window, depth,
+    0-360 and descending axes, packed data with land, a file without time or depth)."""
+    data = write_currents(tmp_path / "c.nc", **file).read_bytes()
+    source = NetcdfSource()
+    spec = source.spec({"bbox": [-45.6, -27.7, -44.4, -26.8], **request_}, data)
+    flow = source.build(spec, data, 10**6).flow
+    rows, columns, peak = _migration().native_grid(data, spec)
+    assert (rows, columns) == (flow.y.size, flow.x.size)  # type: ignore[attr-defined]
+    assert peak == pytest.approx(flow.max_speed(), rel=1e-6)  # type: ignore[attr-defined]
