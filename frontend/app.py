@@ -95,6 +95,7 @@ class Viewer:
         if field is None:
             return
         self.state.select_field(field)
+        self.departures.clear()
         self._show_time_axis()
         with self.server.atomic():  # the browser never shows the half-cleared scene
             self.scene.draw_field(self.state, int(self.gui.density.value))
@@ -186,15 +187,16 @@ class Viewer:
             self.gui.status(message)
 
     def _on_map_click(self, event: viser.SceneClickEvent) -> None:
-        """The click's ray meets the map plane z = 0; outside the workspace it is ignored."""
+        """The click's ray meets the map plane z = 0: on the departure chart it picks a departure, on the
+        workspace it adds a start; elsewhere it is ignored."""
         origin, direction = np.asarray(event.ray_origin), np.asarray(event.ray_direction)
         if abs(direction[2]) < 1e-9 or (t := -origin[2] / direction[2]) <= 0:
             return
-        ((x, y),) = self.state.frame.to_map([(origin + t * direction)[:2]])
-        if not self.state.inside(float(x), float(y)):
-            return
+        scene_xy = (origin + t * direction)[:2]
+        ((x, y),) = self.state.frame.to_map([scene_xy])
         try:
-            self.add_start(float(x), float(y))
+            if not self.departures.pick(scene_xy) and self.state.inside(float(x), float(y)):
+                self.add_start(float(x), float(y))
         except ApiError as exc:
             self.gui.status(f"**{exc}**")
 

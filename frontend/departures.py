@@ -1,9 +1,10 @@
 """The viewer's departure search: for the last start clicked, the effort of the planner's route at each
 departure in the field's data (``POST /v1/fields/{id}/departures``), charted with the best marked.
 
-Choosing a departure in the list draws its route and moves the time slider to it. (viser's uPlot
-charts take no clicks, so the chart shows and the list picks; each entry says its effort and marks
-the best.) The problem is the selected job's: its goal, obstacles and vessel, as the planner routes.
+The chart lies in the scene just south of the map, one bar per departure, because viser's panel
+charts (uPlot) take no clicks and the scene does: clicking a bar draws that departure's route
+and moves the time slider to it. The problem is the selected job's: its goal, obstacles and
+vessel, as the planner routes.
 """
 
 from __future__ import annotations
@@ -13,21 +14,24 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import viser
-
 from frontend import meshes
 from frontend import timeline as tl
+from frontend.charts import BarChart
 from frontend.client import ApiError
+from frontend.formats import EFFORT_UNIT, format_effort
 
 if TYPE_CHECKING:
     from frontend.app import Viewer
 
 JSON = dict[str, Any]
 DEPARTURE_RGB = (255, 120, 0)
-NO_SWEEP = "(search first)"
-BEST_MARK = " ★ best"
+BEST_RGB = (0, 170, 80)
+CHOSEN_RGB = (150, 60, 0)
+"""The chosen bar, darker than the others (the best stays green when chosen)."""
 DEFAULT_DEPARTURES = 11
+CHART_HEIGHT = 0.3
+GAP = 0.1
+"""The chart's height and its gap below the map (room for the map's axis labels), of the map's longer side."""
 
 
 @dataclass(frozen=True)
@@ -46,25 +50,22 @@ class Sweep:
         index = next((i for i, e in enumerate(entries) if best is not None and e["departure"] == best["departure"]), None)
         return cls(entries, index, geographic)
 
-    def labels(self) -> list[str]:
-        """One line per departure for the list: its time, its effort (or why it does not arrive), the best marked."""
-        out = []
-        for i, e in enumerate(self.entries):
-            when = tl.time_text(tl.to_seconds(e["departure"]), self.geographic)
-            what = f"effort {e['effort']:.4g}" if e["reached"] else "no route"
-            out.append(f"{i + 1}. {when}: {what}{BEST_MARK if i == self.best else ''}")
-        return out
+    def efforts(self) -> tuple[float, ...]:
+        """Each departure's effort, NaN where no route arrives (no bar)."""
+        return tuple(float(e["effort"]) if e["reached"] else math.nan for e in self.entries)
 
-    def chart(self, origin: float) -> tuple[tuple[np.ndarray, ...], str]:
-        """uPlot data: departure (h or s after ``origin``), effort (NaN where no route), the best alone; and the x unit."""
-        seconds = np.array([tl.to_seconds(e["departure"]) - origin for e in self.entries], dtype=np.float64)
-        hours = self.geographic or (seconds.max(initial=0.0) > 3 * 3600)
-        x = seconds / 3600.0 if hours else seconds
-        effort = np.array([e["effort"] if e["reached"] else math.nan for e in self.entries], dtype=np.float64)
-        best = np.full_like(effort, math.nan)
-        if self.best is not None:
-            best[self.best] = effort[self.best]
-        return (x, effort, best), ("h" if hours else "s")
+    def colors(self, chosen: int | None) -> list[tuple[int, int, int]]:
+        """Bar colours: the best green, the chosen one dark, the others orange."""
+        return [BEST_RGB if k == self.best else CHOSEN_RGB if k == chosen else DEPARTURE_RGB for k in range(len(self.entries))]
+
+    def when(self, k: int) -> str:
+        return tl.time_text(tl.to_seconds(self.entries[k]["departure"]), self.geographic)
+
+    def describe(self, k: int) -> str:
+        """One departure in words: its time, its effort (or that it does not arrive), and whether it is the best."""
+        e = self.entries[k]
+        what = f"effort {format_effort(e['effort'])} {EFFORT_UNIT}" if e["reached"] else "no route arrives"
+        return f"{self.when(k)}: {what}{' (the best)' if k == self.best else ''}"
 
 
 def default_every(times: Sequence[Any], count: int = DEFAULT_DEPARTURES) -> float:
@@ -74,29 +75,29 @@ def default_every(times: Sequence[Any], count: int = DEFAULT_DEPARTURES) -> floa
 
 
 class DeparturesPanel:
-    """The "Departures" folder: search button, the chart, the list; draws the chosen route on the map."""
+    """The "Departures" folder (search button, status) and the chart it draws south of the map."""
 
     def __init__(self, viewer: Viewer, guarded: Callable[[Callable[[], None]], None], on_time: Callable[[], None]) -> None:
         """``guarded`` runs a callback under the viewer's lock with its errors shown; ``on_time`` redraws at the slider's time."""
         self.viewer = viewer
         self.on_time = on_time
         self.sweep: Sweep | None = None
-        self._chart: Any = None
-        self._route: Any = None
-        self._quiet = False
+        self.chart: BarChart | None = None
+        self.chosen: int | None = None
         gui = viewer.server.gui
         self.folder = gui.add_folder("Departures", expand_by_default=False)
         with self.folder:
-            gui.add_markdown("The best time to leave from the last start clicked, for the selected job's goal and vessel.")
-            self.count = gui.add_slider("Departures", min=2, max=40, step=1, initial_value=DEFAULT_DEPARTURES)
+            gui.add_markdown(
+                "The best time to leave from the last start clicked, for the selected job's goal and vessel. "
+                "The chart appears below the map: click a bar to draw that departure's route and show its time."
+            )
+            self.count = gui.add_slider("Count", min=2, max=40, step=1, initial_value=DEFAULT_DEPARTURES)
             self.search_btn = gui.add_button("Search departures")
             self.status_md = gui.add_markdown("")
-            self.list_dd: Any = gui.add_dropdown("Departure", (NO_SWEEP,), hint="Draws its route and shows the map at its time")
         self.search_btn.on_click(lambda _: guarded(self.search))
-        self.list_dd.on_update(lambda _: None if self._quiet else guarded(self.choose))
 
     def search(self) -> None:
-        """Ask the API for every departure over the field's data from the last start; chart and list them."""
+        """Ask the API for every departure over the field's data from the last start; chart them."""
         state = self.viewer.state
         field, jobs = state.field, state.selected_jobs()
         times = (field or {}).get("times") or []
@@ -122,74 +123,77 @@ class DeparturesPanel:
         except ApiError as exc:
             self.status_md.content = f"**{exc}**"
             return
-        self.show(Sweep.of_answer(answer, state.geographic_field), tl.to_seconds(times[0]))
+        self.show(Sweep.of_answer(answer, state.geographic_field))
 
-    def show(self, sweep: Sweep, origin: float) -> None:
+    def show(self, sweep: Sweep) -> None:
+        """Chart ``sweep`` below the map, frame the map and the chart together, and choose the best departure."""
         self.sweep = sweep
-        best = sweep.entries[sweep.best] if sweep.best is not None else None
-        self.status_md.content = (
-            f"Best: **{tl.time_text(tl.to_seconds(best['departure']), sweep.geographic)}**, effort {best['effort']:.4g}"
-            if best
-            else "No departure arrives."
-        )
-        self._quiet = True
-        try:
-            labels = sweep.labels()
-            self.list_dd.options = tuple(labels)
-            self.list_dd.value = labels[sweep.best or 0]
-        finally:
-            self._quiet = False
-        self._draw_chart(sweep, origin)
+        w, h = self.viewer.state.frame.scene_size
+        side = max(w, h)
+        self.chart = BarChart(0.0, -(GAP + CHART_HEIGHT) * side, w, CHART_HEIGHT * side, sweep.efforts())
+        scene = self.viewer.scene
+        scene.below = (GAP + CHART_HEIGHT) * side
+        scene.reset_cameras(self.viewer.state.frame)
+        self.chosen = None
+        self._draw_chart()
         if sweep.best is not None:
-            self.choose()
+            self.choose(sweep.best)
+        else:
+            self.status_md.content = "No departure arrives."
 
-    def _draw_chart(self, sweep: Sweep, origin: float) -> None:
-        if self._chart is not None:
-            self._chart.remove()
-        data, unit = sweep.chart(origin)
-        series = (
-            viser.uplot.Series(label=f"departure ({unit} after the first time)"),
-            viser.uplot.Series(label="effort", stroke="rgba(255, 120, 0, 1)", width=2),
-            viser.uplot.Series(
-                label="best",
-                stroke="rgba(0, 170, 80, 1)",
-                width=0,
-                points=viser.uplot.Series_Points(show=True, size=12, fill="rgba(0, 170, 80, 1)"),
-            ),
+    def _draw_chart(self) -> None:
+        assert self.sweep is not None and self.chart is not None
+        sweep, chart, scene = self.sweep, self.chart, self.viewer.scene
+        add_label = self.viewer.server.scene.add_label
+        scene.drop("/departures/chart")
+        scene.put(
+            "/departures/chart/bars",
+            self.viewer.server.scene.add_image,
+            chart.image(sweep.colors(self.chosen)),
+            render_width=chart.width,
+            render_height=chart.height,
+            format="png",
+            position=(chart.x0 + chart.width / 2, chart.y0 + chart.height / 2, 0.0),
         )
-        with self.folder:
-            self._chart = self.viewer.server.gui.add_uplot(
-                data,
-                series,
-                title="Effort against departure",
-                scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-                aspect=1.6,
-            )
+        top = chart.y0 + chart.height
+        title = f"effort ({EFFORT_UNIT}) by departure, best green: click a bar"
+        scene.put("/departures/chart/title", add_label, title, position=(chart.x0 + 0.01 * chart.width, top, 0.2), anchor="top-left")
+        peak = chart.y0 + chart.height * BarChart.BAR_TOP
+        scene.put("/departures/chart/top", add_label, format_effort(chart.top), position=(chart.x0, peak, 0.2), anchor="center-right")
+        scene.put("/departures/chart/floor", add_label, format_effort(chart.floor), position=(chart.x0, chart.y0, 0.2), anchor="center-right")
+        for k in sorted({0, len(sweep.entries) - 1}):
+            x = chart.bar_center(k)[0]
+            scene.put(f"/departures/chart/time/{k}", add_label, sweep.when(k), position=(x, chart.y0, 0.2), anchor="top-center", font_screen_scale=0.8)
 
-    def chosen(self) -> JSON | None:
-        if self.sweep is None or self.list_dd.value not in self.sweep.labels():
-            return None
-        return self.sweep.entries[self.sweep.labels().index(self.list_dd.value)]
+    def pick(self, scene_xy: Sequence[float]) -> bool:
+        """A click on the map plane (scene units): True if it fell on the chart (then its bar is chosen)."""
+        if self.chart is None or (k := self.chart.bar_at(float(scene_xy[0]), float(scene_xy[1]))) is None:
+            return False
+        with self.viewer.lock:
+            self.choose(k)
+        return True
 
-    def choose(self) -> None:
-        """Draw the chosen departure's route and move the time slider to its departure."""
-        entry = self.chosen()
-        if entry is None:
-            return
-        viewer = self.viewer
-        state = viewer.state
-        self.clear_route()
-        if len(entry["points"]) > 1:
-            segs = meshes.route_segments(state.frame.to_scene(entry["points"]), z=viewer.scene.z(0.2))
-            self._route = viewer.server.scene.add_line_segments(
-                "/departures/route", segs, DEPARTURE_RGB, thickness=5.0, thickness_units="screen"
-            )
+    def choose(self, k: int) -> None:
+        """Draw departure ``k``'s route, mark its bar and move the time slider to its departure."""
+        assert self.sweep is not None
+        entry = self.sweep.entries[k]
+        viewer, state = self.viewer, self.viewer.state
+        self.chosen = k
+        viewer.scene.drop("/departures/route")
+        with viewer.server.atomic():
+            if len(entry["points"]) > 1:
+                segs = meshes.route_segments(state.frame.to_scene(entry["points"]), z=viewer.scene.z(0.2))
+                viewer.scene.put("/departures/route", viewer.server.scene.add_line_segments, segs, DEPARTURE_RGB, thickness=5.0, thickness_units="screen")
+            self._draw_chart()
+        self.status_md.content = f"Shown: departure {k + 1} of {len(self.sweep.entries)}, **{self.sweep.describe(k)}**."
         axis = state.axis
         if axis is not None:
             viewer.gui.time_slider.value = round(min(max(axis.to_slider(tl.to_seconds(entry["departure"])), 0.0), axis.slider_max), 6)
             self.on_time()
 
-    def clear_route(self) -> None:
-        if self._route is not None:
-            self._route.remove()
-            self._route = None
+    def clear(self) -> None:
+        """No chart, no chosen route (a new field): the 2-D view frames the map alone again."""
+        self.sweep = self.chart = self.chosen = None
+        self.viewer.scene.below = 0.0
+        self.viewer.scene.drop("/departures")
+        self.status_md.content = ""

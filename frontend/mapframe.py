@@ -164,16 +164,18 @@ def visible_span(camera_height: float, fov_rad: float, aspect: float = 1.0) -> f
     return 2.0 * camera_height * math.tan(fov_rad / 2.0) * max(aspect, 1.0)
 
 
-def top_down_pose(frame: MapFrame, fov_deg: float = 30.0, margin: float = 1.15) -> Pose:
-    """(position, look_at, fov rad) of a near-orthographic north-up map view.
+def top_down_pose(frame: MapFrame, fov_deg: float = 30.0, margin: float = 1.15, below: float = 0.0) -> Pose:
+    """(position, look_at, fov rad) of a near-orthographic north-up map view; it also frames ``below`` scene
+    units south of the map (where the departure chart lies).
 
     viser has no orthographic camera: a narrow field of view from high above is close, and a
     tiny southward offset keeps screen-up pointing north (an exact nadir has no "up").
     """
     w, h = frame.scene_size
     fov = math.radians(fov_deg)
-    height = max(h / 2, w / 2 / (16 / 9)) / math.tan(fov / 2) * margin
-    return (w / 2, h / 2 - 0.01 * height, height), (w / 2, h / 2, 0.0), fov
+    total, cy = h + below, (h - below) / 2
+    height = max(total / 2, w / 2 / (16 / 9)) / math.tan(fov / 2) * margin
+    return (w / 2, cy - 0.01 * height, height), (w / 2, cy, 0.0), fov
 
 
 def perspective_pose(frame: MapFrame) -> Pose:

@@ -5,6 +5,7 @@
     /markers/...      goals and route starts                  /labels/...     axis ticks (m or lon/lat)
     /paths/{job_id}   the routes of one job                   /planner/routes the planner's reference routes
     /vessels/...      each route's vessel at the shown time (fields with several times)
+    /departures/...   the departure chart south of the map (click a bar) and the chosen departure's route
 
 A layer toggle is one ``visible`` assignment per node of its prefixes. The arrays come from
 the pure builders of ``frontend.meshes`` and ``frontend.colors``; nothing here talks to the API.
@@ -35,6 +36,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "Planner route": ("/planner",),
     "Vessels": ("/vessels",),
     "Axis labels": ("/labels",),
+    "Departure chart": ("/departures",),
 }
 
 
@@ -47,6 +49,8 @@ class Scene:
         self.handles: dict[str, Any] = {}
         self.is_3d = False
         self.arrow_spacing = 0.0
+        self.below = 0.0
+        """Scene units south of the map that the 2-D view frames too: the departure chart's, while it is shown."""
 
     # --- bookkeeping -------------------------------------------------------------------
 
@@ -56,7 +60,7 @@ class Scene:
                 return self._visible(layer)
         return True
 
-    def _put(self, name: str, add: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
+    def put(self, name: str, add: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
         """Add (or replace) the node ``name`` with the visibility of its layer."""
         self.handles[name] = add(name, *args, visible=self._layer_visible(name), **kwargs)
 
@@ -90,7 +94,7 @@ class Scene:
         """The speed colour map of the grid at the shown time (replaced as a whole when the time moves)."""
         assert state.grid is not None
         w, h = state.frame.scene_size
-        self._put(
+        self.put(
             "/field/speed",
             self.server.scene.add_image,
             colors.speed_image(state.grid),
@@ -106,20 +110,20 @@ class Scene:
         self.drop("/field/land")
         verts, faces = meshes.land_mesh(state.grid, state.frame, height)
         if len(faces):
-            self._put("/field/land", self.server.scene.add_mesh_simple, verts, faces, color=colors.LAND_RGB, flat_shading=True, side="double")
+            self.put("/field/land", self.server.scene.add_mesh_simple, verts, faces, color=colors.LAND_RGB, flat_shading=True, side="double")
         self.draw_obstacles(state)
 
     def draw_obstacles(self, state: ViewerState) -> None:
         self.drop("/obstacles")
         verts, faces = meshes.obstacles_mesh(state.obstacles(), state.frame, EXTRUDE if self.is_3d else 0.0)
         if len(faces):
-            self._put("/obstacles/mesh", self.server.scene.add_mesh_simple, verts, faces, color=colors.OBSTACLE_RGB, flat_shading=True, side="double")
+            self.put("/obstacles/mesh", self.server.scene.add_mesh_simple, verts, faces, color=colors.OBSTACLE_RGB, flat_shading=True, side="double")
 
     def draw_arrows(self, state: ViewerState) -> None:
         if state.grid is None:
             return
         segments, rgb = meshes.arrow_segments(state.grid, state.frame, self.arrow_spacing)
-        self._put("/field/arrows", self.server.scene.add_line_segments, segments, rgb, thickness=1.5, thickness_units="screen")
+        self.put("/field/arrows", self.server.scene.add_line_segments, segments, rgb, thickness=1.5, thickness_units="screen")
 
     def draw_labels(self, state: ViewerState) -> None:
         assert state.field is not None
@@ -128,7 +132,7 @@ class Scene:
         for k, ((x, y), text) in enumerate(formats.axis_labels(state.field["bounds"], state.grid)):
             sx, sy = frame.to_scene([(x, y)])[0]
             anchor = "top-center" if y == frame.y_min and x != frame.x_min else "center-right"
-            self._put(f"/labels/{k}", self.server.scene.add_label, text, position=(sx, sy, 0.2), anchor=anchor, font_screen_scale=0.8)
+            self.put(f"/labels/{k}", self.server.scene.add_label, text, position=(sx, sy, 0.2), anchor=anchor, font_screen_scale=0.8)
 
     # --- routes ------------------------------------------------------------------------
 
@@ -142,18 +146,18 @@ class Scene:
             segs = [meshes.route_segments(frame.to_scene(p["points"]), z=self.z()) for p in paths if len(p["points"]) > 1]
             if segs:
                 rgb = colors.route_color(job["algorithm"], job["reward"])
-                self._put(f"/paths/{job['id']}", self.server.scene.add_line_segments, np.concatenate(segs), rgb, thickness=3.0, thickness_units="screen")
+                self.put(f"/paths/{job['id']}", self.server.scene.add_line_segments, np.concatenate(segs), rgb, thickness=3.0, thickness_units="screen")
         ref = [meshes.route_segments(frame.to_scene(p["points"]), z=self.z(0.1)) for p in state.planner_routes if len(p["points"]) > 1]
         if ref:
-            self._put("/planner/routes", self.server.scene.add_line_segments, np.concatenate(ref), colors.PLANNER_RGB, thickness=5.0, thickness_units="screen")
+            self.put("/planner/routes", self.server.scene.add_line_segments, np.concatenate(ref), colors.PLANNER_RGB, thickness=5.0, thickness_units="screen")
         for k, (goal, radius_m) in enumerate(state.goals()):
             ((gx, gy),) = frame.to_scene([goal])
-            self._put(
+            self.put(
                 f"/markers/goal/{k}", self.server.scene.add_icosphere, radius=radius_m / frame.scale, color=(255, 200, 0), position=(gx, gy, self.z(0.3))
             )
         if state.starts:
             pts = np.column_stack([frame.to_scene(state.starts), np.full(len(state.starts), self.z(0.3))]).astype(np.float32)
-            self._put(
+            self.put(
                 "/markers/starts",
                 self.server.scene.add_point_cloud,
                 pts,
@@ -175,7 +179,7 @@ class Scene:
         z = self.z(0.4) + above_goals
         pts = np.column_stack([state.frame.to_scene([xy for xy, _ in vessels]), np.full(len(vessels), z)]).astype(np.float32)
         size = 0.016 * mapframe.SCENE_SPAN
-        self._put(
+        self.put(
             "/vessels/rim",
             self.server.scene.add_point_cloud,
             pts,
@@ -186,18 +190,18 @@ class Scene:
         )
         fill = np.array([rgb for _, rgb in vessels], np.uint8)
         pts[:, 2] += 0.05
-        self._put(
+        self.put(
             "/vessels/fill", self.server.scene.add_point_cloud, pts, fill, point_size=0.6 * size, point_shape="circle", precision="float32"
         )
 
     # --- cameras -----------------------------------------------------------------------
 
     def pose(self, frame: mapframe.MapFrame) -> mapframe.Pose:
-        return mapframe.perspective_pose(frame) if self.is_3d else mapframe.top_down_pose(frame)
+        return mapframe.perspective_pose(frame) if self.is_3d else mapframe.top_down_pose(frame, below=self.below)
 
     def reset_cameras(self, frame: mapframe.MapFrame) -> None:
-        """The default view follows the field; connected tabs are moved because the field changed."""
-        position, look_at, fov = mapframe.top_down_pose(frame)
+        """The default view follows the field (and the departure chart); connected tabs are moved because it changed."""
+        position, look_at, fov = mapframe.top_down_pose(frame, below=self.below)
         cam = self.server.initial_camera
         cam.fov, cam.near, cam.far = fov, 0.05, 50 * mapframe.SCENE_SPAN
         cam.position, cam.look_at, cam.up = position, look_at, (0.0, 0.0, 1.0)

@@ -13,14 +13,17 @@ import re
 import shutil
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from frontend import colors, formats, mapframe
+from frontend import colors, formats, mapframe, meshes
+from frontend import timeline as tl
 from frontend.app import start_viewer
+from frontend.departures import BEST_RGB, CHOSEN_RGB
 from frontend.scene import EXTRUDE, LAYERS
 from frontend.state import job_label
 from tests.integration.sandbox import (
@@ -372,60 +375,112 @@ def look(page: Any, viewer: Any, client: Any) -> tuple[float, list[tuple[float, 
     return float(np.median(rows)), expected
 
 
-def test_the_time_slider_redraws_the_field_and_moves_the_vessels(setup: dict[str, Any], tmp_path: Path) -> None:
-    page, viewer, client, sandbox = setup["page"], setup["viewer"], setup["client"], setup["sandbox"]
-    data = jet_currents(tmp_path / "jet.nc").read_bytes()
-    uploaded = sandbox.http.post("/v1/fields", files={"file": ("jet.nc", data, "application/x-netcdf")}, data=JET_UPLOAD)
+@pytest.fixture(scope="module")
+def jet(setup: dict[str, Any], tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The moving-jet NetCDF uploaded as a field (three daily snapshots) and a tiny Q-learning job on it."""
+    data = jet_currents(tmp_path_factory.mktemp("jet") / "jet.nc").read_bytes()
+    uploaded = setup["sandbox"].http.post("/v1/fields", files={"file": ("jet.nc", data, "application/x-netcdf")}, data=JET_UPLOAD)
     assert uploaded.status_code == 201, uploaded.text
     field = uploaded.json()
-    (job,) = sandbox.train(field["id"], {"goal": [60_000, 20_000]}, [{"algorithm": "qlearning", "episodes": 5, "max_steps": 40, "seed": 0}])
+    (job,) = setup["sandbox"].train(field["id"], {"goal": [60_000, 20_000]}, [{"algorithm": "qlearning", "episodes": 5, "max_steps": 40, "seed": 0}])
+    return field, job
+
+
+@contextmanager
+def showing(setup: dict[str, Any], field: dict[str, Any], job: dict[str, Any]) -> Iterator[None]:
+    """The viewer on ``field`` with ``job``'s and the planner's routes drawn; the first field again afterwards."""
+    page, viewer = setup["page"], setup["viewer"]
     home = viewer.state.field
     wait_for(lambda: field_option(field) in viewer.state.field_labels, 30, "the uploaded field in the list")
     choose(page, "Field", field_option(field))
     try:
         wait_for(lambda: viewer.state.field["id"] == field["id"] and viewer.state.routes.get(job["id"]) and viewer.state.planner_routes, 240, "its routes")
-        page.get_by_text("2024-03-01 00:00 UTC", exact=True).first.wait_for(timeout=15_000)  # the shown time, in the field's units
-        page.get_by_label("Flow arrows", exact=True).uncheck(force=True)  # dark arrows would pass for vessel rims (force: as in open_dropdown)
-        wait_for(lambda: not viewer.gui.layer_on("Flow arrows"), 30, "the arrows hidden")
-        # The route table: when each route leaves and arrives, as UTC dates (the year in the cell's tooltip),
-        # and with lon/lat starts and dates it still fits the window.
-        for header in ("dep.", "arr."):
-            page.get_by_role("columnheader", name=header).first.wait_for(timeout=15_000)
-        rows = viewer.state.route_rows()
-        assert {r.departure for r in rows} == {"2024-03-01 00:00"}
-        page.get_by_role("cell", name="03-01 00:00", exact=True).first.wait_for(timeout=15_000)
-        last_arrival = rows[-1].arrival[5:]  # "2024-03-01 13:27" -> "03-01 13:27"
-        page.get_by_role("cell", name=last_arrival, exact=True).first.wait_for(timeout=15_000)
-        assert page.get_by_role("cell", name="03-01 00:00", exact=True).first.get_attribute("title") == "2024-03-01 00:00 UTC"
-        assert_table_fits(page)
-
-        # At the first time the jet runs in the south; the vessels are at their starts.
-        jet, at_start = look(page, viewer, client)
-        assert abs(jet - row_of_lat(page, viewer, client, JET_LATS[0])) < 25
-
-        # The slider to its end: the field is the last snapshot's (the jet in the north) and the vessels move on.
-        thumb, _ = time_slider(page)
-        thumb.focus()
-        page.keyboard.press("End")
-        wait_for(lambda: viewer.state.time == viewer.state.axis.last, 30, "the slider's end")
-        jet, at_end = look(page, viewer, client)
-        assert abs(jet - row_of_lat(page, viewer, client, JET_LATS[2])) < 25
-        assert max(np.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(at_start, at_end, strict=True)) > 50
-
-        # Typed into the slider's box: a day in, the jet mid-box; then the routes leave at that time.
-        _, number = time_slider(page)
-        number.fill("24")
-        number.press("Enter")
-        wait_for(lambda: viewer.state.time == viewer.state.axis.from_slider(24), 30, "the slider at 24 h")
-        page.get_by_role("button", name="Depart at this time").click(timeout=90_000)
-        wait_for(lambda: viewer.state.departure == viewer.state.time, 90, "the click on Depart at this time")
-        page.get_by_role("cell", name="03-02 00:00", exact=True).first.wait_for(timeout=120_000)  # the routes asked again
-        with viewer.lock:
-            assert {p["departure"] for p in viewer.state.routes[job["id"]] + viewer.state.planner_routes} == {JET_TIMES[1]}
-        jet, at_departure = look(page, viewer, client)  # leaving now: every vessel is at its start
-        assert abs(jet - row_of_lat(page, viewer, client, JET_LATS[1])) < 25
-        assert np.allclose(at_departure, at_start, atol=1.0)
+        yield
     finally:
-        page.get_by_label("Flow arrows", exact=True).check(force=True)
         choose(page, "Field", field_option(home))
         wait_for(lambda: viewer.state.field["id"] == home["id"] and viewer.state.routes, 60, "the first field again")
+
+
+def test_the_time_slider_redraws_the_field_and_moves_the_vessels(setup: dict[str, Any], jet: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    page, viewer, client = setup["page"], setup["viewer"], setup["client"]
+    field, job = jet
+    with showing(setup, field, job):
+        try:
+            page.get_by_text("2024-03-01 00:00 UTC", exact=True).first.wait_for(timeout=15_000)  # the shown time, in the field's units
+            page.get_by_label("Flow arrows", exact=True).uncheck(force=True)  # dark arrows would pass for vessel rims (force: as in open_dropdown)
+            wait_for(lambda: not viewer.gui.layer_on("Flow arrows"), 30, "the arrows hidden")
+            # The route table: when each route leaves and arrives, as UTC dates (the year in the cell's tooltip),
+            # and with lon/lat starts and dates it still fits the window.
+            for header in ("dep.", "arr."):
+                page.get_by_role("columnheader", name=header).first.wait_for(timeout=15_000)
+            rows = viewer.state.route_rows()
+            assert {r.departure for r in rows} == {"2024-03-01 00:00"}
+            page.get_by_role("cell", name="03-01 00:00", exact=True).first.wait_for(timeout=15_000)
+            last_arrival = rows[-1].arrival[5:]  # "2024-03-01 13:27" -> "03-01 13:27"
+            page.get_by_role("cell", name=last_arrival, exact=True).first.wait_for(timeout=15_000)
+            assert page.get_by_role("cell", name="03-01 00:00", exact=True).first.get_attribute("title") == "2024-03-01 00:00 UTC"
+            assert_table_fits(page)
+
+            # At the first time the jet runs in the south; the vessels are at their starts.
+            jet_row, at_start = look(page, viewer, client)
+            assert abs(jet_row - row_of_lat(page, viewer, client, JET_LATS[0])) < 25
+
+            # The slider to its end: the field is the last snapshot's (the jet in the north) and the vessels move on.
+            thumb, _ = time_slider(page)
+            thumb.focus()
+            page.keyboard.press("End")
+            wait_for(lambda: viewer.state.time == viewer.state.axis.last, 30, "the slider's end")
+            jet_row, at_end = look(page, viewer, client)
+            assert abs(jet_row - row_of_lat(page, viewer, client, JET_LATS[2])) < 25
+            assert max(np.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(at_start, at_end, strict=True)) > 50
+
+            # Typed into the slider's box: a day in, the jet mid-box; then the routes leave at that time.
+            _, number = time_slider(page)
+            number.fill("24")
+            number.press("Enter")
+            wait_for(lambda: viewer.state.time == viewer.state.axis.from_slider(24), 30, "the slider at 24 h")
+            page.get_by_role("button", name="Depart at this time").click(timeout=90_000)
+            wait_for(lambda: viewer.state.departure == viewer.state.time, 90, "the click on Depart at this time")
+            page.get_by_role("cell", name="03-02 00:00", exact=True).first.wait_for(timeout=120_000)  # the routes asked again
+            with viewer.lock:
+                assert {p["departure"] for p in viewer.state.routes[job["id"]] + viewer.state.planner_routes} == {JET_TIMES[1]}
+            jet_row, at_departure = look(page, viewer, client)  # leaving now: every vessel is at its start
+            assert abs(jet_row - row_of_lat(page, viewer, client, JET_LATS[1])) < 25
+            assert np.allclose(at_departure, at_start, atol=1.0)
+        finally:
+            page.get_by_label("Flow arrows", exact=True).check(force=True)
+
+
+def test_clicking_a_departure_on_the_chart_draws_its_route_and_moves_the_slider(
+    setup: dict[str, Any], jet: tuple[dict[str, Any], dict[str, Any]]
+) -> None:
+    page, viewer, client, sandbox = setup["page"], setup["viewer"], setup["client"], setup["sandbox"]
+    field, job = jet
+    panel = viewer.departures
+    with showing(setup, field, job):
+        panel.count.value = 2  # at 0 and 48 h: two planner runs
+        page.get_by_text("Departures", exact=True).first.click(force=True)  # the folder opens
+        page.get_by_role("button", name="Search departures").click(timeout=30_000)
+        chart = wait_for(lambda: panel.chart, 180, "the departure chart")
+        sweep = panel.sweep
+        assert sweep is not None and sweep.best is not None and len(sweep.entries) == 2
+        wait_for(lambda: np.allclose(client.camera.position, viewer.scene.pose(viewer.state.frame)[0], atol=0.5), 30, "the view of map and chart")
+        k = 1 - sweep.best  # not the best: that one is shown when the chart appears
+        page.mouse.click(*world_to_pixel(client.camera, (*chart.bar_center(k), 0.0), canvas_size(page)))
+        wait_for(lambda: panel.chosen == k, 30, "the clicked departure")
+        entry = sweep.entries[k]
+        # The API, asked for that departure alone, plans the route the viewer drew.
+        body = {"goal": job["goal"], "obstacles": job["obstacles"], "starts": [list(viewer.state.starts[-1])], "departure": entry["departure"]}
+        direct = sandbox.http.post(f"/v1/fields/{field['id']}/plan", json=body).json()["paths"][0]
+        assert direct["effort"] == pytest.approx(entry["effort"])
+        expected = meshes.route_segments(viewer.state.frame.to_scene(direct["points"]))
+        with viewer.lock:
+            drawn = np.asarray(viewer.scene.handles["/departures/route"].points)
+            seconds = tl.to_seconds(entry["departure"])
+            assert viewer.state.time == pytest.approx(seconds, abs=1.0)
+        np.testing.assert_allclose(drawn[..., :2], expected[..., :2], atol=1e-3)
+        # The page's slider shows that departure's time (h after the field's first), and the bars are drawn.
+        _, number = time_slider(page)
+        wait_for(lambda: float(number.input_value()) == pytest.approx(viewer.state.axis.to_slider(seconds), abs=0.01), 30, "the slider moved")
+        pixels = canvas_pixels(page)
+        assert near(pixels, BEST_RGB, 30) > 500 and near(pixels, CHOSEN_RGB, 30) > 500

@@ -257,3 +257,6 @@ def test_top_down_pose_looks_straight_down_with_north_up() -> None:
     assert half_view > 50.0  # the whole height fits
     pos3, _, _ = mapframe.perspective_pose(frame)
     assert pos3[1] < 0 < pos3[2]
+    # With the departure chart 40 units south of the map, the view is centred on both and fits both.
+    (_, _, pz), look, fov = mapframe.top_down_pose(frame, below=40.0)
+    assert look == (60.0, 30.0, 0.0) and pz * np.tan(fov / 2) > 70.0
