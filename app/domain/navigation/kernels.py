@@ -155,9 +155,23 @@ def _bilinear(grid, s, i0, j0, tx, ty):  # type: ignore[no-untyped-def]
     return u, v
 
 
+@njit(cache=True, nogil=True, inline="always")
+def next_bracket(times, s, t):  # type: ignore[no-untyped-def]
+    """``time_bracket(times, t)`` given ``s``, the bracket of an earlier time: a segment's samples walk forward
+    from their first one's (a search per sample was a sixth of a planner edge's cost)."""
+    n = times.shape[0]
+    if n == 1 or t <= times[0]:
+        return 0, 0.0
+    if t >= times[n - 1]:
+        return n - 1, 0.0
+    while times[s + 1] <= t:
+        s += 1
+    return s, (t - times[s]) / (times[s + 1] - times[s])
+
+
 @njit(cache=True, nogil=True, fastmath=True, inline="always")
-def flow_at(w, x, y, t):  # type: ignore[no-untyped-def]
-    """Flow velocity (u, v) m/s at one point and time ``t`` s."""
+def flow_in(w, x, y, t, s, wt):  # type: ignore[no-untyped-def]
+    """Flow velocity (u, v) m/s at one point and time ``t`` s, whose snapshot bracket is (s, wt) (``time_bracket``)."""
     u = 0.0
     v = 0.0
     vort = w.vort
@@ -173,7 +187,6 @@ def flow_at(w, x, y, t):  # type: ignore[no-untyped-def]
             v += f * dx
     grid = w.grid
     if grid.shape[2] > 1 and grid.shape[3] > 1:
-        s, wt = time_bracket(w.gtimes, t)
         i0, j0, tx, ty = _cell(w.ggeom, grid.shape[3], grid.shape[2], x, y)
         gu, gv = _bilinear(grid, s, i0, j0, tx, ty)
         if wt > 0.0:
@@ -183,6 +196,13 @@ def flow_at(w, x, y, t):  # type: ignore[no-untyped-def]
         u += gu
         v += gv
     return u, v
+
+
+@njit(cache=True, nogil=True, fastmath=True, inline="always")
+def flow_at(w, x, y, t):  # type: ignore[no-untyped-def]
+    """Flow velocity (u, v) m/s at one point and time ``t`` s."""
+    s, wt = time_bracket(w.gtimes, t)
+    return flow_in(w, x, y, t, s, wt)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -254,9 +274,11 @@ def segment_cost(w, x0, y0, x1, y1, t0, speed):  # type: ignore[no-untyped-def]
     acc = 0.0
     peak = 0.0
     duration = ground_length(w, y0, y1, length) / speed
+    s, wt = time_bracket(w.gtimes, t0)
     for k in range(EFFORT_SAMPLES):
         t = (k + 0.5) / EFFORT_SAMPLES
-        u, v = flow_at(w, x0 + t * dx, y0 + t * dy, t0 + t * duration)
+        s, wt = next_bracket(w.gtimes, s, t0 + t * duration)
+        u, v = flow_in(w, x0 + t * dx, y0 + t * dy, t0 + t * duration, s, wt)
         sx = hx - u
         sy = hy - v
         n2 = sx * sx + sy * sy
@@ -281,9 +303,11 @@ def segment_effort_at(w, x0, y0, x1, y1, t0, speed):  # type: ignore[no-untyped-
     hy = dy / length * speed
     acc = 0.0
     duration = ground_length(w, y0, y1, length) / speed
+    s, wt = time_bracket(w.gtimes, t0)
     for k in range(EFFORT_SAMPLES):
         t = (k + 0.5) / EFFORT_SAMPLES
-        u, v = flow_at(w, x0 + t * dx, y0 + t * dy, t0 + t * duration)
+        s, wt = next_bracket(w.gtimes, s, t0 + t * duration)
+        u, v = flow_in(w, x0 + t * dx, y0 + t * dy, t0 + t * duration, s, wt)
         sx = hx - u
         sy = hy - v
         n2 = sx * sx + sy * sy
