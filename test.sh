@@ -5,5 +5,10 @@ cd "$(dirname "$0")"
 ./scripts/setup-env.sh
 . .venv/bin/activate
 ruff check .
+# The numba kernels compile into their on-disk cache beside mypy (which uses one core), so the
+# suite's processes load them instead of compiling the same kernels at once (scripts/warm_kernels.py).
+python scripts/warm_kernels.py > .warm-kernels.log 2>&1 &
+warm=$!
 mypy app workers frontend bench
+wait "$warm" || { cat .warm-kernels.log; exit 1; }
 python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder "$@"  # two workers, groups in file order: the long ones first (tests/conftest.py)
