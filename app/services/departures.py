@@ -70,7 +70,7 @@ def run_departures(planner: TimedPlanner, request: SweepRequest, cancel: CancelF
         "departures: %d departures x %d starts on %s", len(request.departures), len(request.starts), "ray" if on_ray else "a process pool"
     )
     if on_ray:
-        from workers.sweeps import run_on_ray
+        from app.adapters.ray_sweeps import run_on_ray
 
         return run_on_ray(planner, request, cancel)
     return run_on_executor(sweep_pool(), planner, request, cancel)

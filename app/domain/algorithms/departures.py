@@ -9,7 +9,7 @@ The departures are independent searches on one lattice, so they run in parallel:
 (``TimedPlanner``: free nodes, goal links) is built once and shared with every worker, and each
 task plans every start at one departure (its edge collision cache then serves them all). Here a
 pool of processes (``run_pool``: the CLI, and the service without Ray); the service sends the same
-task, ``route_departure``, to Ray when it runs one (workers/sweeps.py).
+task, ``route_departure``, to Ray when it runs one (app/adapters/ray_sweeps.py).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""A departure sweep's tasks on Ray (``app.services.departures``): one task per departure.
+"""A departure sweep's tasks on Ray, for ``app.services.departures`` when its process runs Ray: one task per departure.
 
 The planner (its lattice built once by the service) goes to Ray's object store once, pickled: each
 task unpickles its own writable copy (the search fills the planner's edge cache as it goes).
