@@ -133,32 +133,29 @@ def route_statistics(routes: RouteService, job_ids: list[str]) -> dict[str, Any]
 
 
 def get_batch(session: Session, batch_id: str, routes: RouteService) -> dict[str, Any]:
-    """Status counts, the jobs and, per (algorithm, reward) whose seeds all succeeded, the seed statistics;
-    the read ends before the routes are computed (the route service reads with its own sessions)."""
+    """Status counts, the jobs and, per (algorithm, reward) whose seeds all succeeded, the seed statistics.
+
+    The read ends before the curves are loaded (each in a short read of its own, so waiting for another
+    request's load of one holds no transaction) and before the routes are computed."""
     with read(session):
         batch = session.get(BatchRecord, batch_id)
         if batch is None:
             raise NotFound("batch", batch_id)
         jobs = list(session.scalars(select(JobRecord).where(JobRecord.batch_id == batch_id).order_by(JobRecord.created_at, JobRecord.id)))
-        statistics: list[dict[str, Any]] = []
-        seeds: list[list[str]] = []
-        groups: dict[tuple[str, str], list[JobRecord]] = {}
-        for job in jobs:
-            groups.setdefault((job.algorithm, job.reward), []).append(job)
-        for (algorithm, reward), members in groups.items():
-            if all(j.status == JobStatus.SUCCEEDED for j in members):
-                members = sorted(members, key=lambda j: j.seed)
-                returns = [_stored_returns(session, j) for j in members]
-                statistics.append({"algorithm": algorithm, "reward": reward, **seed_statistics(returns).to_dict()})
-                seeds.append([j.id for j in members])
-        statuses = [j.status for j in jobs]
-        answer = {
-            "id": batch.id,
-            "status": batch_status(statuses),
-            "counts": dict(Counter(s.value for s in statuses)),
-            "jobs": [job_public(j) for j in jobs],
-            "statistics": statistics,
-        }
+        public = [job_public(j) for j in jobs]
+    statistics: list[dict[str, Any]] = []
+    seeds: list[list[str]] = []
+    groups: dict[tuple[str, str], list[JobRecord]] = {}
+    for job in jobs:
+        groups.setdefault((job.algorithm, job.reward), []).append(job)
+    for (algorithm, reward), members in groups.items():
+        if all(j.status == JobStatus.SUCCEEDED for j in members):
+            members = sorted(members, key=lambda j: j.seed)
+            returns = [_stored_returns(session, j) for j in members]
+            statistics.append({"algorithm": algorithm, "reward": reward, **seed_statistics(returns).to_dict()})
+            seeds.append([j.id for j in members])
+    statuses = [j.status for j in jobs]
+    answer = {"id": batch.id, "status": batch_status(statuses), "counts": dict(Counter(s.value for s in statuses)), "jobs": public, "statistics": statistics}
     for group, job_ids in zip(statistics, seeds, strict=True):
         group.update(route_statistics(routes, job_ids))
     return answer
