@@ -42,6 +42,7 @@ from app.services.worlds import WorldSpec
 from app.settings import Settings
 from app.storage.blobs import get_blob
 from app.storage.models import FieldRecord, JobRecord, JobStatus
+from app.storage.unit_of_work import read
 
 RESULT_CACHE_SIZE = 50_000
 POINT_BYTES = 200
@@ -147,8 +148,10 @@ class RouteService:
                 flow = flow_of(session, field)
                 spec = world_spec_of(job)
                 starts = tuple((float(x), float(y)) for x, y in field.spec.get("starts", []))
+                with read(session):
+                    data = get_blob(session, job.policy_blob_id)
                 try:
-                    policy = policy_from_bytes(get_blob(session, job.policy_blob_id))
+                    policy = policy_from_bytes(data)
                 except (InvalidInput, zipfile.BadZipFile, EOFError, TypeError, IndexError) as exc:
                     # A damaged blob: the job cannot answer, the request was fine.
                     raise Conflict(f"job {job_id}'s stored policy cannot be read ({type(exc).__name__}); train it again") from None

@@ -10,6 +10,7 @@ wait), and writes are short. Services say what they do, and this module ends the
   block leaves, rolled back if it raises.
 - ``compute(session)`` before slow work: a read still open (a query outside any block) is ended
   here; slow work inside a ``read`` or ``write`` block is refused (``HeldTransaction``).
+- ``with writing(sessions) as session:`` a fresh session's one write block (the worker's steps).
 - ``end_transaction`` ends what a request left open, in the endpoint's own call (``SessionRoute``,
   app/api/deps.py).
 
