@@ -113,7 +113,7 @@ class PathPublic(BaseModel):
         default=None, description="/plan: the planner that made this route (with strategy all, the answer holds each one's)."
     )
     lattice: LatticeOut | None = Field(
-        default=None, description="The static planner's routes (static fields): the lattice it searched. Absent from the time-dependent planner's."
+        default=None, description="A planner's route (static or time-dependent: one lattice rule for both): the lattice it searched."
     )
 
 

@@ -45,3 +45,15 @@ def test_plan_on_a_geographic_field_reports_ground_lattice_and_geodesic_distance
         lon, lat = zip(*path["lonlat"], strict=True)
         _, _, legs = geod.inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
         assert path["reached"] and path["distance"] == pytest.approx(sum(legs), rel=0.005)
+
+
+@pytest.mark.parametrize("service", ["sqlite"], indirect=True)
+def test_timed_routes_report_the_static_lattice(client: httpx.Client) -> None:
+    """Issue 19: the time-dependent planner searches the static planner's lattice, and its routes say so."""
+    drifting = {**METRIC_FIELD, "vortices": [{"x": 50, "y": 40, "delta": 8, "gamma": 30, "drift": [0.05, 0.0]}]}
+    field = client.post("/v1/fields", json=drifting).json()
+    answer = client.post(f"/v1/fields/{field['id']}/plan", json={"goal": [90, 70], "starts": [[60, 50]], "strategy": "timed"})
+    assert answer.status_code == 200, answer.text
+    (path,) = answer.json()["paths"]
+    assert path["strategy"] == "timed" and path["reached"]
+    assert path["lattice"] == {"cell_m": 0.4, "cell_per_step": 0.1667, "nodes": 251 * 201, "headings": 32, "coarsened": False}

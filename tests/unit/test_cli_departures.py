@@ -73,6 +73,7 @@ def test_the_sweep_finds_the_best_and_latest_departures(scenario: str) -> None:
     assert [(e["start"], e["departure"]) for e in entries] == [(s, float(d)) for s in ([5.0, 20.0], [5.0, 30.0]) for d in range(0, 41, 10)]
     for e in entries:
         assert e["arrival"] == pytest.approx(e["departure"] + e["time"], abs=1e-5)
+        assert e["lattice"]["headings"] == 32 and e["lattice"]["cell_per_step"] == pytest.approx(1 / 6, abs=1e-4)  # issue 19
         if e["reached"]:
             assert e["arrival"] <= ARRIVE_BY + 1e-6 and e["points"][-1] == [55.0, 20.0]
             effort, need = effort_and_need(e["points"], e["departure"])

@@ -109,3 +109,21 @@ def test_coarsening_is_reported() -> None:
     coarse = Planner(world, PlannerConfig(fine_nodes=500, max_nodes=1000)).lattice
     assert coarse.coarsened and coarse.cell_per_step > 0.25 and coarse.nx * coarse.ny <= 1000
     assert Planner(world, PlannerConfig(fine_nodes=500, max_nodes=100_000)).lattice.cell_per_step == pytest.approx(0.25)
+
+
+def test_static_and_timed_planners_search_one_lattice_on_a_big_box() -> None:
+    """One lattice rule for both planners (issue 19): a 2,000 x 1,000 m box at 5 m steps needs 2.9 M nodes at a sixth
+    of a step, over the 250 k fine budget, so both search a quarter step (1.25 m: 1,601 x 801 nodes); the timed planner
+    kept a sixth of a step up to 8 M nodes. Timed routes carry their lattice like static ones."""
+    from app.domain.algorithms.timed import TimedPlanner
+    from app.domain.fields.base import Bounds
+    from app.domain.fields.lamb import LambField, Vortex
+
+    flow = LambField(Bounds(0, 2000, 0, 1000), (Vortex(1000, 500, 100, 300, 0.5, 0.0),))
+    world = World(flow, (1800.0, 800.0), Vessel(step_length=5.0))
+    static, timed = Planner(world), TimedPlanner(world)
+    assert static.cell == timed.cell == 1.25
+    assert static.lattice == timed.lattice
+    assert (timed.lattice.nx, timed.lattice.ny, timed.lattice.cell_per_step) == (1601, 801, 0.25)
+    route = timed.route(np.array([1780.0, 780.0]), departure=0.0)
+    assert route.reached and route.to_dict()["lattice"] == static.lattice.to_dict()

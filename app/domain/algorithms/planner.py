@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 from functools import cached_property
 from math import gcd
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -41,6 +42,23 @@ def lattice_offsets(reach: int = 3) -> np.ndarray:
     ]
     out.sort(key=lambda o: math.atan2(o[1], o[0]))
     return np.array(out, dtype=np.int64)
+
+
+class LatticeArrays(NamedTuple):
+    """A search lattice as the compiled planners see it (one argument, as ``WorldArrays`` is the world)."""
+
+    x0: float
+    y0: float
+    h: float
+    """Frame m between nodes."""
+    nx: int
+    ny: int
+    offsets: np.ndarray
+    """(n, 2) int64 edge offsets in cells (``lattice_offsets``)."""
+    free: np.ndarray
+    """(nx * ny,) bool: nodes outside every obstacle."""
+    spacing: float
+    """Frame m between the collision samples of an edge (``World.collision_spacing``)."""
 
 
 # --- the kernels' helpers, called only here (their signatures follow the world's arrays) ---
@@ -101,7 +119,7 @@ def _sift_down(hk, hv, pos, i, size):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _cost_to_goal(arrays, t, x0, y0, h, nx, ny, offsets, free, clear, goal_cost, coll_spacing):  # type: ignore[no-untyped-def]
+def _cost_to_goal(arrays, t, lat, clear, goal_cost):  # type: ignore[no-untyped-def]
     """Backward Dijkstra: ``dist[n]`` = least effort from node n to the goal, ``nxt[n]`` its successor,
     every edge costed on the flow at time ``t`` (a static field's only snapshot).
 
@@ -109,6 +127,7 @@ def _cost_to_goal(arrays, t, x0, y0, h, nx, ny, offsets, free, clear, goal_cost,
     for nodes not next to it); those nodes seed the search. ``clear[n]``: no obstacle within an
     edge's reach of node n, so its edges need no collision test.
     """
+    x0, y0, h, nx, ny, offsets, free, coll_spacing = lat
     n_nodes = nx * ny
     dist = np.full(n_nodes, np.inf)
     nxt = np.full(n_nodes, -1, dtype=np.int32)
@@ -164,7 +183,7 @@ def _cost_to_goal(arrays, t, x0, y0, h, nx, ny, offsets, free, clear, goal_cost,
 
 
 @njit(cache=True, nogil=True)
-def _entry_chain(arrays, t, x0, y0, h, nx, ny, dist, nxt, free, sx, sy, coll_spacing):  # type: ignore[no-untyped-def]
+def _entry_chain(arrays, t, lat, dist, nxt, sx, sy):  # type: ignore[no-untyped-def]
     """The lattice nodes of the route from (sx, sy) (the entry node, then its successors to the
     goal) and the route's effort.
 
@@ -172,6 +191,7 @@ def _entry_chain(arrays, t, x0, y0, h, nx, ny, dist, nxt, free, sx, sy, coll_spa
     collision-free leg, with the least leg effort plus cost-to-goal (that sum is the route's
     effort: the search added up the same edge integrals); no nodes when there is none.
     """
+    x0, y0, h, nx, ny, _, free, coll_spacing = lat
     ci = round((sx - x0) / h)
     cj = round((sy - y0) / h)
     best = -1
@@ -262,6 +282,20 @@ def _lattice_cell(width: float, height: float, step: float, config: PlannerConfi
     return finest_within(config.max_nodes, quarter, max(width, height))
 
 
+def choose_lattice(world: World, config: PlannerConfig) -> tuple[float, Lattice]:
+    """The frame cell (m) and the lattice of a world: one rule for the static and the time-dependent planner, so
+    both search the same cell for the same field and step. The cell is sized on the ground where a frame metre
+    is the most ground (the least scale factor: the lattice's coarsest place)."""
+    b = world.bounds
+    step = world.vessel.step_length
+    k_min = world.scale_range[0]
+    h = _lattice_cell(b.width, b.height, step * k_min, config)
+    ground = h / k_min
+    nx, ny = math.floor(b.width / h) + 1, math.floor(b.height / h) + 1
+    headings = len(lattice_offsets(config.reach))
+    return h, Lattice(ground, ground / step, nx, ny, headings, ground > step / 4 * (1 + 1e-9))
+
+
 def leg_speeds(world: World, points: FloatArray, t: float) -> FloatArray | None:
     """The speed the static search chose on each leg of its route (the cheapest feasible one, costed on the
     flow at ``t``); None for a vessel with one speed (every leg at ``speed``)."""
@@ -288,17 +322,10 @@ class Planner:
     def __init__(self, world: World, config: PlannerConfig | None = None) -> None:
         self.world = world
         self.config = config or PlannerConfig()
-        b = world.bounds
-        step = world.vessel.step_length
-        k_min = world.scale_range[0]  # where a frame metre is the most ground: the lattice's coarsest place
-        h = _lattice_cell(b.width, b.height, step * k_min, self.config)
-        self.cell = h
-        """Frame m between nodes."""
-        self.nx = math.floor(b.width / h) + 1
-        self.ny = math.floor(b.height / h) + 1
+        self.cell, self.lattice = choose_lattice(world, self.config)
+        """Frame m between nodes, and the lattice as answers report it."""
+        self.nx, self.ny = self.lattice.nx, self.lattice.ny
         self.offsets = lattice_offsets(self.config.reach)
-        ground = h / k_min
-        self.lattice = Lattice(ground, ground / step, self.nx, self.ny, len(self.offsets), ground > step / 4 * (1 + 1e-9))
 
     @property
     def nodes(self) -> FloatArray:
@@ -321,7 +348,7 @@ class Planner:
         return np.asarray(gap[j, i] > reach + 2 * obst.cell, dtype=np.bool_)
 
     @cached_property
-    def _search(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _search(self) -> tuple[np.ndarray, np.ndarray, LatticeArrays]:
         w = self.world
         a = w.arrays
         nodes = self.nodes
@@ -334,21 +361,9 @@ class Planner:
                 goal_cost[n] = effort if speed >= 0 else np.inf
         clear = self._clear(nodes)
         del nodes
-        dist, nxt = _cost_to_goal(
-            a,
-            w.start_time,
-            w.bounds.x_min,
-            w.bounds.y_min,
-            self.cell,
-            self.nx,
-            self.ny,
-            self.offsets,
-            free,
-            clear,
-            goal_cost,
-            w.collision_spacing,
-        )
-        return dist, nxt, free
+        lat = LatticeArrays(w.bounds.x_min, w.bounds.y_min, self.cell, self.nx, self.ny, self.offsets, free, w.collision_spacing)
+        dist, nxt = _cost_to_goal(a, w.start_time, lat, clear, goal_cost)
+        return dist, nxt, lat
 
     def prepare(self) -> Planner:
         """Run the lattice search now instead of on the first route; routes only read it afterwards."""
@@ -363,13 +378,9 @@ class Planner:
         goal = np.asarray(w.goal, dtype=np.float64)
         if w.ground_lengths(np.vstack([start, goal]))[0] <= w.radius:
             return PathResult((float(start[0]), float(start[1])), True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0, self._extra())
-        dist, nxt, free = self._search
-        a = w.arrays
+        dist, nxt, lat = self._search
         b = w.bounds
-        chain, effort = _entry_chain(
-            a, w.start_time, b.x_min, b.y_min, self.cell, self.nx, self.ny, dist, nxt, free,
-            float(start[0]), float(start[1]), w.collision_spacing,
-        )  # fmt: skip
+        chain, effort = _entry_chain(w.arrays, w.start_time, lat, dist, nxt, float(start[0]), float(start[1]))
         if len(chain) == 0:
             extra = self._extra()
             reason = limit_reason(w)

@@ -25,13 +25,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from app.domain.algorithms.cancel import CancelFlag
-from app.domain.algorithms.planner import MAX_NODES, lattice_offsets, limit_reason
+from app.domain.algorithms.planner import LatticeArrays, PlannerConfig, choose_lattice, lattice_offsets, limit_reason
 from app.domain.errors import Cancelled, InvalidInput
 from app.domain.fields.base import FloatArray
 from app.domain.navigation import kernels as k
@@ -46,6 +46,34 @@ _NO_BOUND = np.zeros(0)
 """``to_go`` of a search without a deadline (never read)."""
 CANCEL_EVERY = 4096
 """Expansions between two looks at the cancel flag."""
+
+
+class GoalLinks(NamedTuple):
+    """The goal point and the free nodes with a straight collision-free last leg to it (within 2 cells)."""
+
+    x: float
+    y: float
+    near: np.ndarray
+    """(nx * ny,) bool."""
+
+
+class Query(NamedTuple):
+    """One search: from (sx, sy) leaving at ``t_dep`` s, arriving by ``deadline`` s (inf: none)."""
+
+    sx: float
+    sy: float
+    t_dep: float
+    deadline: float
+    to_go: np.ndarray
+    """``_time_to_go`` per node (s): read only with a deadline (may be empty without)."""
+    by_time: bool
+    """Labels ordered by arrival time instead of effort: the earliest arrival (its "effort" is that time)."""
+    tol: float
+    """s: a label is dropped when a cheaper one expanded at its node arrived no later than this after it."""
+    front: int
+    max_labels: int
+    cancel: np.ndarray
+    """``CancelFlag.flag``: the search stops once ``cancel[0]`` is set."""
 
 
 # --- a binary min-heap of (effort, label) pairs: labels are many per node, so no decrease-key ---
@@ -97,13 +125,15 @@ def _grow(a, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _time_to_go(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, coll_spacing):  # type: ignore[no-untyped-def]
+def _time_to_go(w, lat, goal, edges):  # type: ignore[no-untyped-def]
     """Seconds from each lattice node to the goal along the shortest free lattice path at the vessel's top speed
     (inf where none): a backward Dijkstra on ground metres, over the same edges (and collision cache) as the search.
 
     A lower bound on any route's time left that is exact where the fastest route is feasible: a looser one (the
     straight line over the frame's largest scale) let labels that cannot make a deadline crowd out, at a node's
     front, the ones that could."""
+    x0, y0, h, nx, ny, offsets, free, coll_spacing = lat
+    goal_x, goal_y, near_goal = goal
     n_speeds = int(w.params[k.P_N_SPEEDS])
     top = 0.0
     for si in range(n_speeds):
@@ -158,12 +188,11 @@ def _time_to_go(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near
 
 
 @njit(cache=True, nogil=True)
-def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, near_goal, sx, sy, t_dep, tol, front, coll_spacing, max_labels, cancel, deadline, to_go, by_time):  # type: ignore[no-untyped-def]
-    """Forward search from (sx, sy) leaving at ``t_dep``, each edge at each of the vessel's speeds whose
+def _timed_search(w, lat, goal, edges, q):  # type: ignore[no-untyped-def]
+    """Forward search of ``q`` (a ``Query``) on ``lat`` (``LatticeArrays``), each edge at each of the vessel's speeds whose
     through-water need stays within its limit (``k.feasible_effort``); no label arrives after ``deadline``
     (a label is dropped when its time plus ``to_go`` at its node, ``_time_to_go``'s lower bound on the time left,
-    passes it; ``to_go`` may be empty without a deadline).
-    ``by_time``: labels are ordered by arrival time instead of effort (the earliest arrival; its "effort" is that time).
+    passes it).
 
     Returns (chain of lattice nodes from the entry to the last node before the goal, effort,
     arrival time, labels expanded, labels stored, status); an empty chain when the goal is
@@ -172,6 +201,9 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
     ``edges`` (n_nodes * n_offsets,) caches each edge's collision test. The chain's leg speeds (indices into
     the vessel's speeds, entry leg first, goal leg last) come as the seventh value.
     """
+    x0, y0, h, nx, ny, offsets, free, coll_spacing = lat
+    goal_x, goal_y, near_goal = goal
+    sx, sy, t_dep, deadline, to_go, by_time, tol, front, max_labels, cancel = q
     n_speeds = int(w.params[k.P_N_SPEEDS])
     bounded = deadline < np.inf
     n_nodes = nx * ny
@@ -180,6 +212,13 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
     count = np.zeros(n_nodes, dtype=np.int64)  # labels expanded per node (at most ``front``)
     pend_e = np.full(n_nodes, np.inf)  # the cheapest label pushed per node, effort and time
     pend_t = np.full(n_nodes, np.inf)
+    # Ground metres of each offset's edge from each row: the ground_length each relaxation used to compute.
+    lengths = np.empty(n_off)
+    glen_of = np.empty((ny, n_off))
+    for o in range(n_off):
+        lengths[o] = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
+        for j in range(ny):
+            glen_of[j, o] = k.ground_length(w, y0 + j * h, y0 + (j + offsets[o, 1]) * h, lengths[o])
     cap = min(1 << 16, max_labels)
     l_node = np.empty(cap, dtype=np.int64)
     l_time = np.empty(cap)
@@ -293,9 +332,8 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
             v = vj * nx + vi
             if not free[v]:
                 continue
-            length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
             vy = y0 + vj * h
-            glen = k.ground_length(w, uy, vy, length)
+            glen = glen_of[uj, o]
             left = to_go[v] if bounded else 0.0
             for si in range(n_speeds):
                 sp = w.dirs[si * k.N_DIRS, 2]
@@ -307,7 +345,7 @@ def _timed_search(w, x0, y0, h, nx, ny, offsets, free, edges, goal_x, goal_y, ne
                 e = u * n_off + o
                 if edges[e] == EDGE_UNKNOWN:
                     vx = x0 + vi * h
-                    n_samples = max(1, math.ceil(length / coll_spacing))
+                    n_samples = max(1, math.ceil(lengths[o] / coll_spacing))
                     edges[e] = EDGE_BLOCKED if k.segment_blocked(w, ux, uy, vx, vy, n_samples) else EDGE_FREE
                 if edges[e] == EDGE_BLOCKED:
                     break
@@ -341,15 +379,10 @@ class TimedConfig:
     front: int = 6
     max_labels: int = 6_000_000
 
-
-def timed_lattice(world: World, config: TimedConfig) -> tuple[float, int, int]:
-    """The search lattice's cell (frame m) and node counts, without allocating it (work estimates use it)."""
-    b = world.bounds
-    # Frame metres: at most the fraction of a step on the ground wherever k is least (SPEC 4).
-    h = world.vessel.step_length * min(config.cell_fraction, 0.25) * world.scale_range[0]
-    if (b.width / h + 1) * (b.height / h + 1) > MAX_NODES:
-        h = math.sqrt(b.width * b.height / MAX_NODES)
-    return h, math.floor(b.width / h) + 1, math.floor(b.height / h) + 1
+    @property
+    def lattice_config(self) -> PlannerConfig:
+        """The static planner's lattice rule at this cell fraction and reach (``choose_lattice``)."""
+        return PlannerConfig(cell_fraction=self.cell_fraction, reach=self.reach)
 
 
 class TimedPlanner:
@@ -359,18 +392,22 @@ class TimedPlanner:
         self.world = world
         self.config = config or TimedConfig()
         b = world.bounds
-        self.cell, self.nx, self.ny = timed_lattice(world, self.config)
+        self.cell, self.lattice = choose_lattice(world, self.config.lattice_config)
+        """Frame m between nodes (the static planner's for the same field and step), and the lattice as answers report it."""
+        self.nx, self.ny = self.lattice.nx, self.lattice.ny
         h = self.cell
         self.offsets = lattice_offsets(self.config.reach)
         gx, gy = np.meshgrid(b.x_min + np.arange(self.nx) * h, b.y_min + np.arange(self.ny) * h)
         nodes = np.column_stack([gx.ravel(), gy.ravel()])
-        self.free = ~world.obstacles.is_blocked(nodes) & b.contains(nodes)
+        free = ~world.obstacles.is_blocked(nodes) & b.contains(nodes)
         goal = np.asarray(world.goal, dtype=np.float64)
-        near = self.free & (np.hypot(*(nodes - goal).T) <= 2 * h)
+        near = free & (np.hypot(*(nodes - goal).T) <= 2 * h)
         for n in np.flatnonzero(near):
             near[n] = not world.segment_blocked(nodes[n], goal)
-        self.near_goal = near
+        self.arrays = LatticeArrays(b.x_min, b.y_min, h, self.nx, self.ny, self.offsets, free, world.collision_spacing)
+        self.goal_links = GoalLinks(float(goal[0]), float(goal[1]), near)
         self.edges = np.zeros(len(nodes) * len(self.offsets), dtype=np.int8)
+        """Each edge's collision test, made on first use and kept for every later search."""
         self.last_expanded = 0
         self.last_stored = 0
         self._to_go: FloatArray | None = None
@@ -378,12 +415,7 @@ class TimedPlanner:
     def time_to_go(self) -> FloatArray:
         """``_time_to_go`` per node (s), computed on the first deadline and shared by every later search."""
         if self._to_go is None:
-            w = self.world
-            b = w.bounds
-            self._to_go = _time_to_go(
-                w.arrays, b.x_min, b.y_min, self.cell, self.nx, self.ny, self.offsets, self.free, self.edges,
-                float(w.goal[0]), float(w.goal[1]), self.near_goal, w.collision_spacing,
-            )  # fmt: skip
+            self._to_go = _time_to_go(self.world.arrays, self.arrays, self.goal_links, self.edges)
         return self._to_go
 
     def route(
@@ -402,13 +434,13 @@ class TimedPlanner:
         geographic = is_geographic(w)
         s = (float(start[0]), float(start[1]))
         if w.ground_lengths(np.vstack([start, w.goal]))[0] <= w.radius:
-            return PathResult(s, True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0, departure=t0, geographic=geographic)
+            return PathResult(s, True, 0, 0.0, 0.0, 0.0, start[None].copy(), 1.0, self._extra(), departure=t0, geographic=geographic)
         b = w.bounds
         deadline = math.inf if arrive_by is None else float(arrive_by)
         chain, effort, arrival, legs = self._search(s, t0, cancel, deadline, False)
         if len(chain) == 0:
             reason = self._no_route_reason(s, t0, cancel, arrive_by)
-            extra: dict[str, Any] = {} if reason is None else {"reason": reason}
+            extra = self._extra() if reason is None else {**self._extra(), "reason": reason}
             return PathResult(
                 s, False, 0, 0.0, 0.0, 0.0, start[None].copy(), None, extra, departure=t0, geographic=geographic, arrive_by=arrive_by
             )
@@ -427,6 +459,7 @@ class TimedPlanner:
             distance=float(seg.sum()),
             points=points,
             effort_ratio=1.0,
+            extra=self._extra(),
             departure=t0,
             beyond_data_s=w.beyond_data(t0, duration),
             geographic=geographic,
@@ -435,18 +468,18 @@ class TimedPlanner:
             max_through_water_speed=w.route_need(points, t0, speeds),
         )
 
+    def _extra(self) -> dict[str, Any]:
+        return {"lattice": self.lattice.to_dict()}
+
     def _search(self, s: tuple[float, float], t0: float, cancel: CancelFlag | None, deadline: float, by_time: bool) -> tuple[Any, ...]:
         """(chain, effort, arrival, legs) of one search; a cancelled search raises ``Cancelled``, a full
         label store ``InvalidInput`` naming the step (the counts stay in ``last_expanded`` / ``last_stored``)."""
         w = self.world
-        b = w.bounds
-        tol = self.config.time_tolerance * self.cell / w.vessel.speed
-        chain, effort, arrival, expanded, stored, status, legs = _timed_search(
-            w.arrays, b.x_min, b.y_min, self.cell, self.nx, self.ny, self.offsets, self.free, self.edges,
-            float(w.goal[0]), float(w.goal[1]), self.near_goal, s[0], s[1], t0, tol, self.config.front, w.collision_spacing,
-            self.config.max_labels, (cancel or CancelFlag()).flag, deadline,
-            self.time_to_go() if deadline < math.inf else _NO_BOUND, by_time,
-        )  # fmt: skip
+        c = self.config
+        to_go = self.time_to_go() if deadline < math.inf else _NO_BOUND
+        tol = c.time_tolerance * self.cell / w.vessel.speed
+        query = Query(s[0], s[1], t0, deadline, to_go, by_time, tol, c.front, c.max_labels, (cancel or CancelFlag()).flag)
+        chain, effort, arrival, expanded, stored, status, legs = _timed_search(w.arrays, self.arrays, self.goal_links, self.edges, query)
         self.last_expanded = int(expanded)
         self.last_stored = int(stored)
         if status == SEARCH_CANCELLED:

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.domain.algorithms.planner import Planner, PlannerConfig, lattice_offsets
+from app.domain.algorithms.planner import Planner, PlannerConfig, choose_lattice, lattice_offsets
 from app.domain.algorithms.strategies import DEFAULT_REPLAN_EVERY, Strategy, replan_count
-from app.domain.algorithms.timed import LABEL_BYTES, TimedConfig, timed_lattice
+from app.domain.algorithms.timed import LABEL_BYTES, TimedConfig
 from app.domain.navigation.world import World
 
 RELAXATION_COST = 3
@@ -65,7 +65,8 @@ class TimedSearchWork:
 def timed_search_work(world: World, config: TimedConfig | None = None) -> TimedSearchWork:
     """Nodes x headings x ``front`` labels x speeds relaxations (``RELAXATION_COST`` each), without building the lattice."""
     config = config or TimedConfig()
-    _, nx, ny = timed_lattice(world, config)
+    _, lattice = choose_lattice(world, config.lattice_config)
+    nx, ny = lattice.nx, lattice.ny
     headings = len(lattice_offsets(config.reach))
     speeds = speed_count(world)
     return TimedSearchWork(
