@@ -12,7 +12,7 @@ from typing import Any
 import ray
 
 from app.domain.algorithms.cancel import CancelFlag
-from app.domain.algorithms.departures import SweepRequest, route_departure
+from app.domain.algorithms.departures import SweepRequest, prepare, route_departure
 from app.domain.algorithms.timed import TimedPlanner
 from app.domain.fields.base import FloatArray
 from app.domain.navigation.paths import PathResult
@@ -28,6 +28,7 @@ def _departure_task(planner_bytes: bytes, starts: FloatArray, departure: float, 
 
 def run_on_ray(planner: TimedPlanner, request: SweepRequest, cancel: CancelFlag | None = None) -> list[list[Any]]:
     """Every departure's routes as Ray tasks; ``Cancelled`` (and the tasks cancelled) once ``cancel`` is set."""
+    prepare(planner, request)
     shared = ray.put(pickle.dumps(planner))
     refs = [_departure_task.remote(shared, request.starts, d, request.arrive_by) for d in request.departures]
     pending = list(refs)

@@ -147,16 +147,30 @@ def run_pool(
     (``fork``: copy-on-write with the compiled kernels, for single-threaded callers such as the CLI; ``spawn``:
     pickled once per worker, for a process with other threads running, where a fork may copy a held lock).
     ``Cancelled`` once ``cancel`` is set (departures not started are dropped; running ones finish)."""
-    n = min(workers or default_workers(), len(request.departures))
+    n_starts = len(request.starts)
+    n = min(workers or default_workers(), len(request.departures) * n_starts)
     if n <= 1:
         return run_sequential(planner, request)
+    prepare(planner, request)
     with ProcessPoolExecutor(n, mp_context=get_context(start_method), initializer=_install, initargs=(planner,)) as pool:
-        futures = [pool.submit(_pool_task, request.starts, d, request.arrive_by) for d in request.departures]
+        # One task per (departure, start): searches differ in length, and 11 departures on 2 workers left one idle
+        # for most of a departure at the end.
+        futures = [
+            pool.submit(_pool_task, request.starts[i : i + 1], d, request.arrive_by) for d in request.departures for i in range(n_starts)
+        ]
         while wait(futures, timeout=0.2).not_done:
             if cancel is not None and cancel.is_set:
                 pool.shutdown(wait=False, cancel_futures=True)
                 cancel.check()
-        return [f.result() for f in futures]
+        flat = [f.result()[0] for f in futures]
+        return [flat[j * n_starts : (j + 1) * n_starts] for j in range(len(request.departures))]
+
+
+def prepare(planner: TimedPlanner, request: SweepRequest) -> None:
+    """What every departure's search shares, made once before the planner goes to the workers: the deadline's
+    time-to-go bound."""
+    if request.arrive_by is not None:
+        planner.time_to_go()
 
 
 def _blob_task(planner_bytes: bytes, starts: FloatArray, departure: float, arrive_by: float | None) -> list[PathResult]:
@@ -170,6 +184,7 @@ def run_on_executor(
     """Every departure's routes on a long-lived pool (the service's, whose workers stay warm: imported and
     compiled once); the lattice is built once here and sent pickled. ``Cancelled`` once ``cancel`` is set
     (departures not started are dropped)."""
+    prepare(planner, request)
     blob = pickle.dumps(planner)
     futures = [executor.submit(_blob_task, blob, request.starts, d, request.arrive_by) for d in request.departures]
     while wait(futures, timeout=0.2).not_done:
