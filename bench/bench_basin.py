@@ -10,7 +10,7 @@ data's resolution, and max_steps, the tabular grid and the episode budget follow
 
 Prints: import and start-up times, the chosen defaults, the planner's lattice, time and memory,
 each learner's training time, memory, effort_ratio and arrival per start, and the targets
-(best learner: every start reached at effort_ratio <= 1.30; planner within SPEC's lattice
+(best learner: every start reached at effort_ratio <= 1.20, issue 20; planner within SPEC's lattice
 rule in <= 30 s; the whole command <= 15 minutes on 2 cores).
 """
 
@@ -32,6 +32,8 @@ GOAL = [-54.0, -36.0]
 """Off the Rio de la Plata (its mouth is near -56.5, -35.5), in open water on the shelf edge."""
 STARTS = [[-45.0, -28.0], [-60.0, -46.0], [-50.0, -56.0], [-42.0, -62.0]]
 """North-east (Brazil Current), west (Patagonian shelf), south (ACC, Scotia Sea), south-east (Weddell gyre rim)."""
+TARGET_WORST = 1.20
+"""The best learner's worst effort_ratio over the starts, every value a default (issue 20; 1.30 before)."""
 EFFORT_UNIT = 1e6
 """Efforts print in 10^6 m^2/s (kappa = 1, beta = 2)."""
 
@@ -189,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     total_s = time.perf_counter() - T_START
     print()
     worst_text = f"x{best[0]:.3f}" if np.isfinite(best[0]) else "- (no learner reached every start)"
-    print(f"- best learner: {best[1]}, worst start {worst_text} (target: every start reached at <= 1.30: {'met' if best[0] <= 1.30 else 'not met'})")
+    print(f"- best learner: {best[1]}, worst start {worst_text} (target: every start reached at <= {TARGET_WORST:.2f}: {'met' if best[0] <= TARGET_WORST else 'not met'})")
     rule = "met" if not lattice.coarsened and planner_s <= 30 else "not met"
     print(f"- planner: cell {lattice.cell_per_step:.3f} step (<= 0.25), {planner_s:.1f} s (<= 30 s): {rule}")
     print(f"- whole command: {total_s:.0f} s (target <= 900 s on 2 cores; this machine's load varies, see docs)")

@@ -16,9 +16,10 @@ coarser than 1/12 degree data (8-9 km) and than a 100 km-wide western boundary c
   1000 per axis), so a cell holds one decision, as the paper's 3.4 x 2.9 m cells do for its
   3 m step, and a step along an axis always leaves its cell. On the whole GLORYS box the
   currents the best routes ride are 30-100 km wide: cells of 1.5 steps (28 km) put one to
-  three across them and the greedy routes drifted a cell off them (Q-learning, 2 seeds: worst
-  start 1.25 and 1.40, mean 1.21 and 1.27); one-step cells gave 1.17 and 1.23, mean 1.15 and
-  1.18; 0.75-step cells left a start unreached at the episode cap (bench_basin, docs).
+  three across them and the greedy routes drifted a cell off them (Q-learning, seeds 0-2:
+  worst start 1.25, 1.40, 1.26, mean 1.21, 1.27, 1.21); one-step cells gave 1.25, 1.16, 1.20,
+  mean 1.17, 1.16, 1.15; 0.75-step cells left a start unreached at the episode cap
+  (bench_basin; docs/real-currents.md has the runs).
 - **episodes**: 20,000 per 35 x 35 = 1,225 cells (the paper's visits per cell), at most
   ``MAX_EPISODES``; a tabular learner with ``time_bins`` bins gets that many times as many
   (``tabular_episodes``), the same visits per state. Its table starts at 0 against negative
