@@ -465,9 +465,12 @@ def test_clicking_a_departure_on_the_chart_draws_its_route_and_moves_the_slider(
         sweep = panel.sweep
         assert sweep is not None and sweep.best is not None and len(sweep.entries) == 2
         wait_for(lambda: np.allclose(client.camera.position, viewer.scene.pose(viewer.state.frame)[0], atol=0.5), 30, "the view of map and chart")
+        # The page draws the chart, the best bar green. (Until a frame with the new view is drawn, the browser casts
+        # a click's ray from the old camera, so this also makes the click below land on the chart.)
+        wait_for(lambda: near(canvas_pixels(page), BEST_RGB, 30) > 500, 60, "the best bar drawn")
         k = 1 - sweep.best  # not the best: that one is shown when the chart appears
         page.mouse.click(*world_to_pixel(client.camera, (*chart.bar_center(k), 0.0), canvas_size(page)))
-        wait_for(lambda: panel.chosen == k, 30, "the clicked departure")
+        wait_for(lambda: panel.chosen == k, 30, f"the clicked departure ({viewer.gui.status_md.content})")
         entry = sweep.entries[k]
         # The API, asked for that departure alone, plans the route the viewer drew.
         body = {"goal": job["goal"], "obstacles": job["obstacles"], "starts": [list(viewer.state.starts[-1])], "departure": entry["departure"]}
@@ -479,8 +482,7 @@ def test_clicking_a_departure_on_the_chart_draws_its_route_and_moves_the_slider(
             seconds = tl.to_seconds(entry["departure"])
             assert viewer.state.time == pytest.approx(seconds, abs=1.0)
         np.testing.assert_allclose(drawn[..., :2], expected[..., :2], atol=1e-3)
-        # The page's slider shows that departure's time (h after the field's first), and the bars are drawn.
+        # The page's slider shows that departure's time (h after the field's first), and its bar is dark.
         _, number = time_slider(page)
         wait_for(lambda: float(number.input_value()) == pytest.approx(viewer.state.axis.to_slider(seconds), abs=0.01), 30, "the slider moved")
-        pixels = canvas_pixels(page)
-        assert near(pixels, BEST_RGB, 30) > 500 and near(pixels, CHOSEN_RGB, 30) > 500
+        assert near(canvas_pixels(page), CHOSEN_RGB, 30) > 500
