@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -88,10 +89,12 @@ def scenario_file(folder: Path, nc: Path, days: int) -> Path:
     return path
 
 
-def timed(work: Any) -> tuple[Any, float]:
+def timed(work: Any) -> tuple[Any, float, float]:
+    """(answer, wall s, CPU s of this process and of its finished children): the CPU seconds hold on a loaded machine."""
     start = time.perf_counter()
+    cpu = time.process_time() + resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
     out = work()
-    return out, time.perf_counter() - start
+    return out, time.perf_counter() - start, time.process_time() + resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - cpu
 
 
 def main() -> None:
@@ -116,12 +119,13 @@ def main() -> None:
         planner = TimedPlanner(world)
         return run_sequential(planner, check_sweep(planner, scenario.starts, (t0, t0), DAY))
 
-    _, one_s = timed(one)
+    _, one_s, one_cpu = timed(one)
     planner = TimedPlanner(world)
     request = check_sweep(planner, scenario.starts, window, DAY)
-    routes, seq_s = timed(lambda: run_sequential(TimedPlanner(world), request))
-    par_routes, par_s = timed(lambda: run_pool(TimedPlanner(world), request, args.workers))
-    one_s = min(one_s, timed(one)[1])  # the baseline before and after the sweeps: the shared machine's load moves
+    routes, seq_s, seq_cpu = timed(lambda: run_sequential(TimedPlanner(world), request))
+    par_routes, par_s, par_cpu = timed(lambda: run_pool(TimedPlanner(world), request, args.workers))
+    _, again_s, again_cpu = timed(one)  # the baseline before and after the sweeps: the shared machine's load moves
+    one_s, one_cpu = min(one_s, again_s), min(one_cpu, again_cpu)
     same = all(a.effort == b.effort for ra, rb in zip(routes, par_routes, strict=True) for a, b in zip(ra, rb, strict=True))
     answer = sweep_answer(par_routes, request, planner)
     by = check_sweep(planner, scenario.starts, window, DAY, deadline)
@@ -132,14 +136,20 @@ def main() -> None:
         f"\nField: synthetic eddies, {args.days} daily snapshots, 1/4 degree, 10 x 10 degrees ({nc.stat().st_size / 1e6:.1f} MB CMEMS file);"
     )
     print(f"vessel {SPEED} m/s, max_through_water {CAP} m/s; {os.cpu_count()} cores (loaded: shared machine)\n")
-    print("| sweep | routes | seconds | x one departure | target |")
-    print("|---|---|---|---|---|")
+    print("| sweep | routes | seconds | x one departure | CPU s (all processes) | x one departure's CPU | target |")
+    print("|---|---|---|---|---|---|---|")
     print(
-        f"| one departure ({len(scenario.starts)} starts, lattice built; the faster of two runs) | {len(scenario.starts)} | {one_s:.1f} | 1.0 | |"
+        f"| one departure ({len(scenario.starts)} starts, lattice built; the faster of two runs) | {len(scenario.starts)} "
+        f"| {one_s:.1f} | 1.0 | {one_cpu:.1f} | 1.0 | |"
     )
-    print(f"| {len(request.departures)} departures, sequential | {n} | {seq_s:.1f} | {seq_s / one_s:.2f} | |")
+    print(
+        f"| {len(request.departures)} departures, sequential | {n} | {seq_s:.1f} | {seq_s / one_s:.2f} | {seq_cpu:.1f} | {seq_cpu / one_cpu:.2f} | |"
+    )
     ok = "met" if par_s <= 4 * one_s else "MISSED"
-    print(f"| {len(request.departures)} departures, {args.workers} processes | {n} | {par_s:.1f} | {par_s / one_s:.2f} | <= 4 ({ok}) |")
+    print(
+        f"| {len(request.departures)} departures, {args.workers} processes | {n} | {par_s:.1f} | {par_s / one_s:.2f} "
+        f"| {par_cpu:.1f} | {par_cpu / args.workers / one_cpu:.2f} per process | <= 4 ({ok}) |"
+    )
     print(f"\nParallel routes identical to sequential: {same}\n")
 
     entries = answer["departures"]
