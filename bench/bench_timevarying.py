@@ -195,10 +195,10 @@ def region_timing() -> tuple[float, float, list[bool]]:
     world = synthetic_region()
     starts = np.array([[100e3, 100e3], [150e3, 900e3], [900e3, 150e3], [500e3, 450e3]])
     planner = TimedPlanner(world)
-    planner.route(starts[3])  # compile
+    planner.route(starts[3], world.start_time)  # compile
     planner = TimedPlanner(world)
     start = time.perf_counter()
-    paths = planner.routes(starts)
+    paths = planner.routes(starts, world.start_time)
     timed_s = time.perf_counter() - start
     static = StrategyPlanner(world, Strategy.STATIC)
     start = time.perf_counter()

@@ -34,22 +34,22 @@ def test_a_full_label_store_is_an_error_not_a_missing_route() -> None:
     world = drifting_world()
     planner = TimedPlanner(world, TimedConfig(max_labels=5_000))
     with pytest.raises(InvalidInput) as refused:
-        planner.route(np.array([10.0, 20.0]))
+        planner.route(np.array([10.0, 20.0]), world.start_time)
     assert refused.value.field == "vessel.step_length" and "5000 labels" in refused.value.reason
     assert planner.last_stored <= 5_000  # the store never grew past its bound
-    assert TimedPlanner(world).route(np.array([10.0, 20.0])).reached  # the same search within the default bound
+    assert TimedPlanner(world).route(np.array([10.0, 20.0]), world.start_time).reached  # the same search within the default bound
 
 
 def test_a_set_cancel_flag_stops_a_search_within_a_fraction_of_a_second() -> None:
     world = drifting_world(step=1.5)
     planner = TimedPlanner(world)
-    planner.route(np.array([95.0, 50.0]))  # compiled, and the short search is not cancelled
+    planner.route(np.array([95.0, 50.0]), world.start_time)  # compiled, and the short search is not cancelled
     cancel = CancelFlag()
     timer = threading.Timer(0.3, cancel.set)
     started = time.monotonic()
     timer.start()
     with pytest.raises(Cancelled):
-        planner.route(np.array([10.0, 20.0]), cancel=cancel)
+        planner.route(np.array([10.0, 20.0]), world.start_time, cancel=cancel)
     assert time.monotonic() - started < 1.5
     with pytest.raises(Cancelled):  # already set: the strategies stop between starts too
         StrategyPlanner(world, Strategy.STATIC).routes(np.array([[10.0, 20.0], [12.0, 80.0]]), cancel=cancel)

@@ -106,7 +106,7 @@ def test_static_tabular_learning_ignores_the_time_axis() -> None:
 def test_timed_planner_on_a_static_field_is_the_static_optimum(name: str) -> None:
     scenario = load_scenario(SCENARIOS / f"{name}.json")
     starts = scenario.starts[[0, 3]]
-    timed = TimedPlanner(scenario.world).routes(starts)
+    timed = TimedPlanner(scenario.world).routes(starts, scenario.world.start_time)
     static = Planner(scenario.world).routes(starts)
     for a, b, reference in zip(timed, static, [52.9, 36.4], strict=True):
         assert a.reached and a.effort == pytest.approx(reference, rel=0.02)
@@ -211,7 +211,7 @@ def test_timed_planner_is_within_two_percent_of_brute_force(drift: tuple[float, 
     planner = TimedPlanner(world, TimedConfig(cell_fraction=0.25, reach=1))
     h = planner.cell
     assert h == 2.0
-    route = planner.route(np.array([2.0, 12.0]))
+    route = planner.route(np.array([2.0, 12.0]), world.start_time)
     exact = brute_force(world, h, (1, 6), 22)
     assert route.reached
     assert route.effort == pytest.approx(exact, rel=0.02)
@@ -228,10 +228,10 @@ def test_arrive_by_around_an_island_is_the_brute_force_optimum() -> None:
     world = World(flow, (22.0, 12.0), Vessel(speed=1.0, step_length=8.0), polygons=(island,))
     planner = TimedPlanner(world, TimedConfig(cell_fraction=0.25, reach=1))
     start = np.array([2.0, 12.0])
-    free = planner.route(start)
+    free = planner.route(start, world.start_time)
     deadline = 32.0  # 1.2 x the shortest route's 26.6 s
     assert free.reached and free.time > deadline
-    route = planner.route(start, arrive_by=deadline)
+    route = planner.route(start, world.start_time, arrive_by=deadline)
     exact = brute_force(world, planner.cell, (1, 6), 16, deadline)
     assert route.reached and route.time <= deadline
     assert route.effort == pytest.approx(exact, rel=0.02)

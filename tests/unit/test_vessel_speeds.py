@@ -81,7 +81,7 @@ def test_a_through_water_limit_bounds_every_leg_of_both_planners(drift: tuple[fl
     capped = parse_scenario(scenario({"speed": 0.5, "step_length": 4, "max_through_water": 0.5}, drift)).world
     unconstrained = reference_routes(free, start)[0]
     assert unconstrained.reached and max(leg_needs(unconstrained, 0.5, d)) > 0.55  # what the issue found: a glider cannot fly it
-    routes = [TimedPlanner(capped).route(start[0]), plan_routes(capped, start, Strategy.TIMED)[0]]
+    routes = [TimedPlanner(capped).route(start[0], capped.start_time), plan_routes(capped, start, Strategy.TIMED)[0]]
     if drift is None:  # the static planner costs every edge on one snapshot: its guarantee holds on a static field
         routes.append(Planner(capped).route(start[0]))
     for route in routes:
@@ -94,7 +94,7 @@ def test_a_through_water_limit_bounds_every_leg_of_both_planners(drift: tuple[fl
 
 def test_a_start_with_no_feasible_route_says_the_limit() -> None:
     world = parse_scenario(scenario({"speed": 0.5, "step_length": 4, "max_through_water": 0.2})).world
-    for route in (Planner(world).route(np.array([5.0, 8.0])), TimedPlanner(world).route(np.array([5.0, 8.0]))):
+    for route in (Planner(world).route(np.array([5.0, 8.0])), TimedPlanner(world).route(np.array([5.0, 8.0]), world.start_time)):
         assert not route.reached
         assert route.extra["reason"] == "no route within max_through_water 0.2 m/s"
 
@@ -103,7 +103,7 @@ def test_speeds_choose_per_leg_and_the_clock_follows_them() -> None:
     world = parse_scenario(scenario({"speeds": [0.25, 0.5], "step_length": 4, "max_through_water": 0.5})).world
     assert world.vessel.speed == 0.5 and world.n_actions == 32
     assert world.actions.speed.tolist() == [0.25] * 16 + [0.5] * 16 and world.actions.heading.tolist() == list(range(16)) * 2
-    route = TimedPlanner(world).route(np.array([5.0, 8.0]))
+    route = TimedPlanner(world).route(np.array([5.0, 8.0]), world.start_time)
     assert route.reached and route.leg_speeds is not None and set(route.leg_speeds) <= {0.25, 0.5}
     legs = np.hypot(*np.diff(route.points, axis=0).T)
     assert route.time == pytest.approx(float((legs / route.leg_speeds).sum()), rel=1e-9)
@@ -166,7 +166,7 @@ def test_without_speeds_or_a_limit_q_tables_and_routes_are_as_before() -> None:
     assert rollout(drifting, sarsa, np.array([[2.0, 12.0]]))[0].effort == pytest.approx(124.41622921184275, rel=1e-12)
     plan = Planner(static).route(np.array([2.0, 12.0]))
     assert (plan.effort, plan.time, _hash(np.round(plan.points, 9))) == (14.0802239346411, 47.95097033918409, "86a6cebdadb7e7a0")
-    timed = TimedPlanner(drifting).route(np.array([2.0, 12.0]))
+    timed = TimedPlanner(drifting).route(np.array([2.0, 12.0]), drifting.start_time)
     assert (timed.effort, timed.time, _hash(np.round(timed.points, 9))) == (13.101690337888847, 34.490564648826414, "24077516b752f627")
     assert plan.leg_speeds is None and timed.leg_speeds is None
 
@@ -199,7 +199,7 @@ def test_arrive_by_gives_the_least_effort_route_that_meets_the_deadline() -> Non
     too_soon = 0.9 * straight
     late = plan_routes(world, start, Strategy.TIMED, arrive_by=too_soon)[0]
     assert not late.reached
-    earliest = TimedPlanner(world).earliest_arrival(start[0])
+    earliest = TimedPlanner(world).earliest_arrival(start[0], world.start_time)
     assert earliest is not None and straight <= earliest <= 1.05 * straight  # at 1 m/s, about the straight line
     assert late.extra["reason"] == f"arrive_by cannot be met: the earliest feasible arrival is {round(earliest, 6)} s"
     with pytest.raises(InvalidInput) as err:

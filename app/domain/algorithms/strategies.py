@@ -198,10 +198,10 @@ def reference_routes(
     On a static field without a deadline its answers are the static planner's (tests), so the static
     planner's single backward search, which serves any number of starts, stands in for it there.
     """
+    t0 = world.departure_or_default(departure)
     if world.flow.is_static and arrive_by is None:
-        t0 = world.departure_or_default(departure)
         return [scored_plan(world, p, t0) for p in Planner(world).routes(starts)]
-    return TimedPlanner(world).routes(starts, departure, cancel, arrive_by)
+    return TimedPlanner(world).routes(starts, t0, cancel, arrive_by)
 
 
 def scored_plan(world: World, plan: PathResult, departure: float) -> PathResult:

@@ -419,9 +419,10 @@ class TimedPlanner:
         return self._to_go
 
     def route(
-        self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
+        self, start: FloatArray, departure: float, cancel: CancelFlag | None = None, arrive_by: float | None = None
     ) -> PathResult:
-        """The minimum-effort route from ``start`` (2,) m leaving at ``departure`` s (default: the field's first time),
+        """The minimum-effort route from ``start`` (2,) m leaving at ``departure`` s (resolved by the caller: a request's,
+        a scenario's or the field's first time),
         arriving no later than ``arrive_by`` s when given (a bound inside the search, not a filter on its answer);
         each leg at the vessel's speed that costs least within its through-water limit. Without a route,
         ``extra["reason"]`` says why when it is the limit or the deadline (with the earliest feasible arrival).
@@ -493,7 +494,7 @@ class TimedPlanner:
             )
         return chain, effort, arrival, legs
 
-    def earliest_arrival(self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> float | None:
+    def earliest_arrival(self, start: FloatArray, departure: float, cancel: CancelFlag | None = None) -> float | None:
         """The earliest time (s) a route from ``start`` leaving at ``departure`` can reach the goal within the
         through-water limit (a search ordered by arrival time); None when no route exists at all."""
         start = np.asarray(start, dtype=np.float64)
@@ -512,7 +513,7 @@ class TimedPlanner:
         return limit_reason(self.world)
 
     def routes(
-        self, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
+        self, starts: FloatArray, departure: float, cancel: CancelFlag | None = None, arrive_by: float | None = None
     ) -> list[PathResult]:
         """One search per start (a forward search from each; the lattice and edge tests are shared)."""
         return [self.route(s, departure, cancel, arrive_by) for s in np.atleast_2d(starts)]
