@@ -187,9 +187,10 @@ def _time_arg(scenario: Scenario, text: str, field: str, in_data: bool = True) -
         raise InvalidInput(field, f"must be a number of seconds on a metric field, got {text!r}") from None
 
 
-def _departure(scenario: Scenario, text: str | None) -> float | None:
-    """``--departure``: ISO on geographic fields, seconds on metric ones; default the scenario's."""
-    return scenario.departure if text is None else _time_arg(scenario, text, "departure")
+def _departure(scenario: Scenario, text: str | None) -> float:
+    """``--departure``: ISO on geographic fields, seconds on metric ones; default the scenario's, then the field's first
+    time (resolved here once: the domain takes a number)."""
+    return scenario.world.departure_or_default(scenario.departure) if text is None else _time_arg(scenario, text, "departure")
 
 
 def _departure_window(scenario: Scenario, text: str | None) -> tuple[float, float] | None:
@@ -204,7 +205,7 @@ def _departure_window(scenario: Scenario, text: str | None) -> tuple[float, floa
 
 
 def _routes(
-    scenario: Scenario, policy: AnyPolicy, starts: FloatArray, planner: Planner | None = None, departure: float | None = None
+    scenario: Scenario, policy: AnyPolicy, starts: FloatArray, departure: float, planner: Planner | None = None
 ) -> list[PathResult]:
     from app.domain.algorithms.strategies import reference_routes
     from app.domain.experiments import attach_effort_ratios

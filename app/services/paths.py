@@ -208,9 +208,10 @@ class RouteService:
         On a time-varying field the missing routes' work is estimated first (``knobs``: the starts' key and what
         a ``replan``'s re-plan count is refused naming), and ``cancel`` stops it. With ``arrive_by`` (s) the
         time-dependent search meets that deadline, on a static field too (time matters to a deadline)."""
+        t0 = world.departure_or_default(departure)  # the domain takes the departure as a number
         one_search = world.flow.is_static and arrive_by is None
         if not one_search:
-            key = (key, strategy.value, departure, arrive_by)
+            key = (key, strategy.value, t0, arrive_by)
         check_route_points(self.max_route_points, len(starts), world.max_steps)
         missing = [s for s in dict.fromkeys(starts) if self._planned.peek((key, s)) is None]
         if missing:
@@ -219,10 +220,9 @@ class RouteService:
             else:
                 check_strategy_work(self.max_plan_work, strategy_work(world, len(missing), strategy), *knobs)
                 refs = None if reference is None else [reference[starts.index(m)] for m in missing]
-                routes = plan_routes(world, np.array(missing), strategy, departure, cancel, arrive_by, refs)
+                routes = plan_routes(world, np.array(missing), strategy, t0, cancel, arrive_by, refs)
             for start, path in zip(missing, routes, strict=True):
                 self._planned.put((key, start), path)
-        t0 = world.departure_or_default(departure)
         paths = [self._lookup(self._planned, (key, s)) for s in starts]
         return [scored_plan(world, replace(p), t0) if one_search else p for p in paths]
 

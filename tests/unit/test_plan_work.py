@@ -52,7 +52,7 @@ def test_a_set_cancel_flag_stops_a_search_within_a_fraction_of_a_second() -> Non
         planner.route(np.array([10.0, 20.0]), world.start_time, cancel=cancel)
     assert time.monotonic() - started < 1.5
     with pytest.raises(Cancelled):  # already set: the strategies stop between starts too
-        StrategyPlanner(world, Strategy.STATIC).routes(np.array([[10.0, 20.0], [12.0, 80.0]]), cancel=cancel)
+        StrategyPlanner(world, Strategy.STATIC).routes(np.array([[10.0, 20.0], [12.0, 80.0]]), world.start_time, cancel=cancel)
 
 
 def live_planners() -> int:
@@ -69,9 +69,9 @@ def test_replan_moves_every_start_in_step_and_keeps_no_planner() -> None:
     starts = np.array([[10.0, 20.0], [95.0, 45.0]])  # far and near: they finish at different re-plans
     before = live_planners()
     planner = StrategyPlanner(world, Strategy.REPLAN, replan_every=1_000.0)
-    together = planner.routes(starts)
+    together = planner.routes(starts, world.start_time)
     assert live_planners() == before, "a replan kept its snapshots' planners"
-    alone = [StrategyPlanner(world, Strategy.REPLAN, replan_every=1_000.0).route(s) for s in starts]
+    alone = [StrategyPlanner(world, Strategy.REPLAN, replan_every=1_000.0).route(s, world.start_time) for s in starts]
     for a, b in zip(together, alone, strict=True):
         assert a.reached and b.reached
         np.testing.assert_array_equal(a.points, b.points)

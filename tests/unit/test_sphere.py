@@ -190,7 +190,7 @@ def test_every_strategy_reports_ground_routes_and_arrival_times(strategy: Strate
     goal = frame.to_xy(np.array([[-20.0, 50.0]]))[0]
     world = World(flow, (float(goal[0]), float(goal[1])), Vessel(step_length=100_000.0))
     planner = StrategyPlanner(world, strategy, replan_every=86_400.0)
-    assert_geodesic_routes(planner.routes(frame.to_xy(np.array([[-75.0, 25.0], [-30.0, 22.0]]))), frame, world.vessel.speed)
+    assert_geodesic_routes(planner.routes(frame.to_xy(np.array([[-75.0, 25.0], [-30.0, 22.0]])), world.start_time), frame, world.vessel.speed)
 
 
 def test_metric_fields_see_a_constant_scale_of_one(atlantic: World) -> None:

@@ -241,12 +241,12 @@ def test_arrive_by_around_an_island_is_the_brute_force_optimum() -> None:
 def test_strategies_through_time_order() -> None:
     world = drifting_world((0.5, 0.0))
     start = np.array([2.0, 12.0])
-    efforts = {s: StrategyPlanner(world, s, replan_every=4.0).route(start).effort for s in Strategy}
+    efforts = {s: StrategyPlanner(world, s, replan_every=4.0).route(start, world.start_time).effort for s in Strategy}
     assert efforts[Strategy.TIMED] <= efforts[Strategy.STATIC] * 1.0001
     assert efforts[Strategy.TIMED] <= efforts[Strategy.REPLAN] * 1.0001
     assert efforts[Strategy.REPLAN] <= efforts[Strategy.STATIC] * 1.05
     static_world = drifting_world((0.0, 0.0))
-    same = {s: StrategyPlanner(static_world, s).route(start).effort for s in Strategy}
+    same = {s: StrategyPlanner(static_world, s).route(start, static_world.start_time).effort for s in Strategy}
     assert same[Strategy.STATIC] == same[Strategy.REPLAN]
     assert same[Strategy.TIMED] == pytest.approx(same[Strategy.STATIC], rel=0.01)
 

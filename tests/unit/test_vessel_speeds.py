@@ -79,9 +79,9 @@ def test_a_through_water_limit_bounds_every_leg_of_both_planners(drift: tuple[fl
     d = drift or (0.0, 0.0)
     free = parse_scenario(scenario({"speed": 0.5, "step_length": 4}, drift)).world
     capped = parse_scenario(scenario({"speed": 0.5, "step_length": 4, "max_through_water": 0.5}, drift)).world
-    unconstrained = reference_routes(free, start)[0]
+    unconstrained = reference_routes(free, start, free.start_time)[0]
     assert unconstrained.reached and max(leg_needs(unconstrained, 0.5, d)) > 0.55  # what the issue found: a glider cannot fly it
-    routes = [TimedPlanner(capped).route(start[0], capped.start_time), plan_routes(capped, start, Strategy.TIMED)[0]]
+    routes = [TimedPlanner(capped).route(start[0], capped.start_time), plan_routes(capped, start, Strategy.TIMED, capped.start_time)[0]]
     if drift is None:  # the static planner costs every edge on one snapshot: its guarantee holds on a static field
         routes.append(Planner(capped).route(start[0]))
     for route in routes:
@@ -185,10 +185,10 @@ def test_arrive_by_gives_the_least_effort_route_that_meets_the_deadline() -> Non
     world = calm([0.5, 1.0])
     start = np.array([[4.0, 5.0]])
     straight = math.hypot(32, 20)
-    free = reference_routes(world, start)[0]
+    free = reference_routes(world, start, world.start_time)[0]
     assert free.reached and free.time > 1.6 * straight  # the least-effort route sails mostly at 0.5 m/s
     deadline = 1.3 * straight  # reachable only on mostly fast legs
-    bound = plan_routes(world, start, Strategy.TIMED, arrive_by=deadline)[0]
+    bound = plan_routes(world, start, Strategy.TIMED, world.start_time, arrive_by=deadline)[0]
     assert bound.reached and bound.arrival <= deadline + 1e-9
     assert bound.effort >= free.effort
     assert bound.leg_speeds is not None and 1.0 in bound.leg_speeds
@@ -197,13 +197,13 @@ def test_arrive_by_gives_the_least_effort_route_that_meets_the_deadline() -> Non
     assert bound.to_dict()["arrive_by"] == pytest.approx(deadline)
     # A deadline no vessel can meet: not reached, the reason gives the earliest feasible arrival.
     too_soon = 0.9 * straight
-    late = plan_routes(world, start, Strategy.TIMED, arrive_by=too_soon)[0]
+    late = plan_routes(world, start, Strategy.TIMED, world.start_time, arrive_by=too_soon)[0]
     assert not late.reached
     earliest = TimedPlanner(world).earliest_arrival(start[0], world.start_time)
     assert earliest is not None and straight <= earliest <= 1.05 * straight  # at 1 m/s, about the straight line
     assert late.extra["reason"] == f"arrive_by cannot be met: the earliest feasible arrival is {round(earliest, 6)} s"
     with pytest.raises(InvalidInput) as err:
-        plan_routes(world, start, Strategy.STATIC, arrive_by=deadline)
+        plan_routes(world, start, Strategy.STATIC, world.start_time, arrive_by=deadline)
     assert err.value.field == "arrive_by"
 
 

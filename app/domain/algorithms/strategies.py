@@ -105,11 +105,11 @@ class StrategyPlanner:
             self._snapshot = (key, Planner(self.world.snapshot(t), self.planner_config))
         return self._snapshot[1]
 
-    def route(self, start: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None) -> PathResult:
+    def route(self, start: FloatArray, departure: float, cancel: CancelFlag | None = None) -> PathResult:
         return self.routes(np.asarray(start, dtype=np.float64)[None], departure, cancel)[0]
 
     def routes(
-        self, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
+        self, starts: FloatArray, departure: float, cancel: CancelFlag | None = None, arrive_by: float | None = None
     ) -> list[PathResult]:
         """Every start's route leaving at ``departure`` (the ``timed`` strategy's arriving by ``arrive_by`` s);
         ``Cancelled`` once ``cancel`` is set."""
@@ -191,7 +191,7 @@ def replan_count(world: World, replan_every: float = DEFAULT_REPLAN_EVERY) -> tu
 
 
 def reference_routes(
-    world: World, starts: FloatArray, departure: float | None = None, cancel: CancelFlag | None = None, arrive_by: float | None = None
+    world: World, starts: FloatArray, departure: float, cancel: CancelFlag | None = None, arrive_by: float | None = None
 ) -> list[PathResult]:
     """The yardstick of every ``effort_ratio``: the time-dependent planner's routes (arriving by ``arrive_by`` s).
 
@@ -216,7 +216,7 @@ def plan_routes(
     world: World,
     starts: FloatArray,
     strategy: Strategy,
-    departure: float | None = None,
+    departure: float,
     cancel: CancelFlag | None = None,
     arrive_by: float | None = None,
     reference: list[PathResult] | None = None,
@@ -244,7 +244,7 @@ ALL_ORDER = (Strategy.STATIC, Strategy.REPLAN, Strategy.TIMED)
 def plan_all(
     world: World,
     starts: FloatArray,
-    departure: float | None = None,
+    departure: float,
     cancel: CancelFlag | None = None,
     timed: list[PathResult] | None = None,
 ) -> dict[Strategy, list[PathResult]]:
