@@ -39,8 +39,12 @@ def test_basin_defaults_follow_the_grid() -> None:
     b = scenario.flow.bounds
     assert scenario.world.max_steps == d.max_steps >= 1.5 * (b.width + b.height) / d.step_length
     assert d.grid_x * d.grid_y <= 250_000 and d.grid_x > 35 and d.grid_y > 35
-    # One-step cells (122 x 299 here): 1.5-step cells were 1-3 across the 30-100 km currents the routes ride.
-    assert (d.grid_x, d.grid_y) == (math.ceil(b.width / d.step_length), math.ceil(b.height / d.step_length))
+    # Cells of one step on the ground where they are largest, at lat -25: Mercator's scale there is
+    # cos(47.5) / cos(25) of the centre's (1.5-step cells were 1-3 across the 30-100 km currents the routes ride).
+    k_north = math.cos(math.radians(47.5)) / math.cos(math.radians(25.0))
+    for side, cells in ((b.width, d.grid_x), (b.height, d.grid_y)):
+        assert 0.98 * d.step_length < side / cells / k_north < 1.01 * d.step_length
+    assert d.episodes == 400_000  # the cap of a gridded box: 65,000 cells did not converge at 200,000
     assert d.episodes > 20_000
 
 

@@ -12,16 +12,18 @@ coarser than 1/12 degree data (8-9 km) and than a 100 km-wide western boundary c
   episode's length for no new information.
 - **max_steps** = 1.5 x (width + height) / step, at least 200: a route along two sides of the
   box with half again as much for detours, so no reasonable route is cut.
-- **tabular grid**: cells of ``CELL_STEPS`` (1) step along each axis (at least 35 x 35, at most
-  1000 per axis), so a cell holds one decision, as the paper's 3.4 x 2.9 m cells do for its
-  3 m step, and a step along an axis always leaves its cell. On the whole GLORYS box the
-  currents the best routes ride are 30-100 km wide: cells of 1.5 steps (28 km) put one to
-  three across them and the greedy routes drifted a cell off them (Q-learning, seeds 0-2:
-  worst start 1.25, 1.40, 1.26, mean 1.21, 1.27, 1.21); one-step cells gave 1.25, 1.16, 1.20,
-  mean 1.17, 1.16, 1.15; 0.75-step cells left a start unreached at the episode cap
-  (bench_basin; docs/real-currents.md has the runs).
+- **tabular grid**: cells of ``CELL_STEPS`` (1) step on the ground where the frame's cells are
+  largest on the ground (at least 35 x 35, at most 1000 per axis), so no cell holds more than
+  one decision, as the paper's 3.4 x 2.9 m cells do for its 3 m step. On a conformal frame a
+  frame metre is ``1 / k`` ground metres; over lat -70..-25 ``k`` runs 0.75..1.97, so the
+  cells are 0.75 step at the box centre. On the whole GLORYS box the currents the best routes
+  ride are 30-100 km wide: cells of 1.5 steps (28 km) put one to three across them and the
+  greedy routes drifted a cell off them (Q-learning, seeds 0-2: worst start 1.25, 1.40, 1.26);
+  centre cells of one step gave 1.25, 1.16, 1.20; of 0.75 step, with the episodes they need,
+  1.12 (seed 0; bench_basin, docs/real-currents.md has the runs).
 - **episodes**: 20,000 per 35 x 35 = 1,225 cells (the paper's visits per cell), at most
-  ``MAX_EPISODES``; a tabular learner with ``time_bins`` bins gets that many times as many
+  ``MAX_GRID_EPISODES`` (400,000: at 65,000 cells 200,000 episodes had not converged, 90 % of
+  the last tenth arrived and a start was never reached; 400,000 had, 99.9 %); a tabular learner with ``time_bins`` bins gets that many times as many
   (``tabular_episodes``), the same visits per state. Its table starts at 0 against negative
   rewards, so every state-action is tried before routes settle. On the drifting vortices
   (Q-learning, seed 1) 8 bins reached the goal in 61 % of episodes 16,000-20,000, a
@@ -47,6 +49,7 @@ STEP_CELLS = 2.0
 CELL_STEPS = 1.0
 MAX_GRID = 1000
 MAX_EPISODES = 200_000
+MAX_GRID_EPISODES = 400_000
 MAX_GRID_CELLS = 250_000  # the service's default cap on a Q-table (FLOWROUTE_MAX_GRID_CELLS)
 
 
@@ -89,9 +92,12 @@ def problem_defaults(flow: FlowField, step_length: float | None = None) -> Probl
         step_length = STEP_CELLS * max(flow.data_spacing)
     step = step_length
     max_steps = max(PAPER_MAX_STEPS, math.ceil(1.5 * (b.width + b.height) / step))
-    grid_x, grid_y = (min(MAX_GRID, max(PAPER_GRID, math.ceil(side / (CELL_STEPS * step)))) for side in (b.width, b.height))
+    geo = getattr(flow, "geo", None)
+    k_min = 1.0 if geo is None else float(geo.scale_table(b.y_min, b.y_max)[0].min())  # a ground metre is k frame metres
+    cell = CELL_STEPS * step * k_min  # frame metres: at most CELL_STEPS steps on the ground anywhere in the box
+    grid_x, grid_y = (min(MAX_GRID, max(PAPER_GRID, math.ceil(side / cell))) for side in (b.width, b.height))
     if grid_x * grid_y > MAX_GRID_CELLS:  # a very fine step on a huge box: coarser cells, same aspect
         shrink = math.sqrt(MAX_GRID_CELLS / (grid_x * grid_y))
         grid_x, grid_y = max(2, math.floor(grid_x * shrink)), max(2, math.floor(grid_y * shrink))
-    episodes = min(MAX_EPISODES, max(PAPER_EPISODES, round(PAPER_EPISODES * grid_x * grid_y / PAPER_GRID**2, -3)))
+    episodes = min(MAX_GRID_EPISODES, max(PAPER_EPISODES, round(PAPER_EPISODES * grid_x * grid_y / PAPER_GRID**2, -3)))
     return ProblemDefaults(step, max_steps, grid_x, grid_y, int(episodes), "data resolution")
