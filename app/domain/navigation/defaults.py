@@ -19,12 +19,13 @@ coarser than 1/12 degree data (8-9 km) and than a 100 km-wide western boundary c
   cells are 0.75 step at the box centre. On the whole GLORYS box the currents the best routes
   ride are 30-100 km wide: cells of 1.5 steps (28 km) put one to three across them and the
   greedy routes drifted a cell off them (Q-learning, seeds 0-2: worst start 1.25, 1.40, 1.26);
-  centre cells of one step gave 1.25, 1.16, 1.20; of 0.75 step, with the episodes they need,
-  1.12 (seed 0; bench_basin, docs/real-currents.md has the runs).
+  centre cells of one step gave 1.25, 1.16, 1.20; these cells, with the episodes they need,
+  1.11 and 1.17 (seeds 0, 1; bench_basin, docs/real-currents.md has the runs).
 - **episodes**: 20,000 per 35 x 35 = 1,225 cells (the paper's visits per cell), at most
   ``MAX_GRID_EPISODES`` (400,000: at 65,000 cells 200,000 episodes had not converged, 90 % of
-  the last tenth arrived and a start was never reached; 400,000 had, 99.9 %); a tabular learner with ``time_bins`` bins gets that many times as many
-  (``tabular_episodes``), the same visits per state. Its table starts at 0 against negative
+  the last tenth arrived and a start was never reached; 400,000 had, 99.8-99.9 %); a tabular
+  learner with ``time_bins`` bins gets that many times as many (``tabular_episodes``, at most
+  ``MAX_EPISODES``), the same visits per state. Its table starts at 0 against negative
   rewards, so every state-action is tried before routes settle. On the drifting vortices
   (Q-learning, seed 1) 8 bins reached the goal in 61 % of episodes 16,000-20,000, a
   position-only table in 95 % of episodes 4,000-8,000 and in all after; at 20,000 episodes the
