@@ -46,7 +46,10 @@ class Settings(BaseSettings):
     api_threads: int = Field(
         default=40, ge=1, le=1000, description="Threads that run the API's blocking work (sync routes, imports, route queries): more answer a burst sooner, each may hold a database connection."
     )
-    max_episodes: int = Field(default=200_000, ge=1, description="Cap on a job's episodes.")
+    max_episodes: int = Field(
+        default=400_000,  # app.domain.navigation.defaults.MAX_GRID_EPISODES (tests/unit/test_problem_defaults.py)
+        ge=1, description="Cap on a job's episodes (the default: a basin-scale box's default episodes fit under it)."
+    )
     max_batch_jobs: int = Field(default=200, ge=1, description="Cap on the jobs of one batch.")
     max_starts: int = Field(default=1000, ge=1, description="Cap on starts per path query (`/paths`, `/plan`, `/evaluations`).")
     cache_size: int = Field(default=64, ge=1, description="Policies, worlds and planners kept in memory.")

@@ -78,3 +78,11 @@ def test_a_tabular_learners_default_episodes_grow_with_its_time_bins() -> None:
     assert default_episodes(Algorithm.DQN, base, {"num_envs": 8}) == base  # the networks take time as an input, not as states
     assert default_episodes(Algorithm.QLEARNING, base, {"time_bins": 50}) == 200_000  # the cap on default episodes
     assert default_episodes(Algorithm.QLEARNING, 200_000, {"time_bins": 4}) == 200_000
+
+
+def test_the_service_admits_the_default_episodes_of_a_basin() -> None:
+    """FLOWROUTE_MAX_EPISODES's default lets a job with every value a default train as long as the CLI would."""
+    from app.domain.navigation.defaults import MAX_GRID_EPISODES
+    from app.settings import Settings
+
+    assert Settings().max_episodes >= MAX_GRID_EPISODES
