@@ -5,6 +5,7 @@
 # paper's Exp 1 field and queues a Q-learning job on it.
 set -euo pipefail
 cd "$(dirname "$0")"
+unset PYTHONDONTWRITEBYTECODE  # the first start writes the bytecode the later ones load (scripts/setup-env.sh)
 ./scripts/setup-env.sh
 . .venv/bin/activate
 exec flowroute serve "$@"

@@ -2,6 +2,9 @@
 # The test command: set up the environment, lint, type-check, run the whole test suite.
 set -euo pipefail
 cd "$(dirname "$0")"
+# Each test process (servers, workers, CLI runs) would compile the project's modules again when the
+# environment forbids writing bytecode: let the first one write it.
+unset PYTHONDONTWRITEBYTECODE
 ./scripts/setup-env.sh
 . .venv/bin/activate
 ruff check .

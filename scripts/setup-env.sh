@@ -10,5 +10,8 @@ fi
 . .venv/bin/activate
 python -m pip install -q --upgrade pip
 # torch first: 2.13.0 is the CPU build on this machine's disk; a loose requirement would pull CUDA.
-python -m pip install -q "torch==2.13.0"
-python -m pip install -q -e ".[test]"
+# --no-compile: compiling the bytecode of every file of torch, Ray and scipy took most of this
+# script's time; Python writes a module's bytecode when it is first imported instead (test.sh and
+# run.sh unset PYTHONDONTWRITEBYTECODE so that it may).
+python -m pip install -q --no-compile "torch==2.13.0"
+python -m pip install -q --no-compile -e ".[test]"
