@@ -148,3 +148,34 @@ def haversine(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     lon1, lat1, lon2, lat2 = (np.deg2rad(v) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
     h = np.sin((lat2 - lat1) / 2) ** 2 + np.cos(lat1) * np.cos(lat2) * np.sin((lon2 - lon1) / 2) ** 2
     return np.asarray(2 * 6_371_008.8 * np.arcsin(np.sqrt(h)))
+
+
+def test_cli_and_api_give_equal_departure_sweeps(files: tuple[Path, Path], api: tuple[httpx.Client, str], capsys: pytest.CaptureFixture[str]) -> None:
+    """``flowroute departures`` and ``POST /v1/fields/{id}/departures``: the same departures, best and latest for
+    the same window, step, start and deadline (the CLI in this process, one worker; the server's own pool)."""
+    client, field_id = api
+    # The crossing takes about 19 h, so the deadline admits the first departure but not the cheapest (the last)
+    window, every, deadline = (WINDOW[0], "2024-03-01T11:00:00Z"), "PT30M", "2024-03-02T05:30:00Z"
+    body = {
+        "goal_lonlat": GOAL,
+        "starts_lonlat": [START],
+        "vessel": {"speed": 1.0, "step_length": 3000.0},
+        "window": list(window),
+        "every": every,
+        "arrive_by": deadline,
+    }
+    answer = client.post(f"/v1/fields/{field_id}/departures", json=body)
+    assert answer.status_code == 200, answer.text
+    served = answer.json()
+    cli = ("departures", str(files[1]), f"--start={START[0]},{START[1]}", "--window", ",".join(window), "--every", every)
+    assert main([*cli, "--arrive-by", deadline, "--workers", "1", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert [d["departure"] for d in served["departures"]] == ["2024-03-01T10:00:00Z", "2024-03-01T10:30:00Z", "2024-03-01T11:00:00Z"]
+    for key in ("departures", "best", "latest"):
+        assert printed[key] == served[key], key
+    # best: the least effort among the departures that arrive by the deadline, found here from the list itself
+    arriving = [d for d in served["departures"] if d["reached"] and datetime.fromisoformat(d["arrival"]) <= datetime.fromisoformat(deadline)]
+    assert arriving and served["best"] == [min(arriving, key=lambda d: d["effort"])]
+    assert served["latest"] == [max(arriving, key=lambda d: datetime.fromisoformat(d["departure"]))]
+    unbound = client.post(f"/v1/fields/{field_id}/departures", json={k: v for k, v in body.items() if k != "arrive_by"}).json()
+    assert unbound["best"][0]["departure"] != served["best"][0]["departure"] and unbound["latest"] == []  # the deadline changed the answer
