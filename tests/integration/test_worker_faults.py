@@ -19,6 +19,7 @@ from tests.integration.conftest import FAST, Database, Server, free_port, unique
 GOAL = [100, 50]
 
 
+@pytest.mark.alone  # a wall-clock bound: nothing else on the machine meanwhile (tests/conftest.py)
 @pytest.mark.parametrize("service", ["sqlite"], indirect=True)  # the worker's loop, not the database: one backend keeps CI short
 def test_running_jobs_of_a_cancelled_batch_stop_within_two_seconds(client: httpx.Client) -> None:
     """Long episodes (``max_steps`` 20,000 while Q-learning still wanders) made a progress report, and so a
