@@ -99,7 +99,6 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     import numpy as np
 
-    import app.domain.cmems  # noqa: F401  (registers the netcdf scenario loader)
     from app.domain.algorithms.planner import Planner
     from app.domain.algorithms.training import Algorithm, train
     from app.domain.experiments import attach_effort_ratios, parse_scenario
