@@ -68,12 +68,12 @@ def test_step_kernels_do_no_reference_counting(kernel: str) -> None:
 def test_tabular_episode_loop_does_no_reference_counting() -> None:
     world = _world()
     a = world.arrays
-    clock = tabular.tabular_clock(world, 4, (0.0, 30.0))
+    bins = tabular.time_bins(world, 4, (0.0, 30.0))
     q = np.zeros((4 * 5 * 6, 16))
     n = 3
     calls = _refcount_calls(
         tabular._run_episodes,
-        a, q, 6, 5, clock, 0.5, 0.99, 0.1, False, k.REWARD_ENERGY, k.seed_state(0),
+        a, q, 6, 5, bins, 0.0, 30.0, 0.5, 0.99, 0.1, False, k.REWARD_ENERGY, k.seed_state(0),
         np.zeros(n), np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.int64), 0, n,
     )  # fmt: skip
     assert calls == 0

@@ -70,7 +70,7 @@ def network_input(bounds: Bounds, positions: FloatArray, times: FloatArray | Non
 
 
 @njit(cache=True, nogil=True)
-def _greedy_tabular(w, q, nxc, nyc, clock, t0, starts, points, steps, effort, moved, reached, speeds):  # type: ignore[no-untyped-def]
+def _greedy_tabular(w, q, nxc, nyc, bins, t0, starts, points, steps, effort, moved, reached, speeds):  # type: ignore[no-untyped-def]
     """Greedy rollouts over a flat Q-table (nt * nyc * nxc, n_actions) from departure ``t0`` s; ties go to the lowest action, like argmax."""
     params = w.params
     for n in range(starts.shape[0]):
@@ -81,7 +81,7 @@ def _greedy_tabular(w, q, nxc, nyc, clock, t0, starts, points, steps, effort, mo
         elapsed = 0.0
         for t in range(int(params[k.P_MAX_STEPS])):
             now = k.step_start(params, t0, t, elapsed)
-            s = k.state_index(params, clock, nxc, nyc, x, y, now)
+            s = k.state_index(params, bins, nxc, nyc, x, y, now)
             a = 0
             for b in range(1, q.shape[1]):
                 if q[s, b] > q[s, a]:
@@ -108,20 +108,20 @@ class TabularPolicy:
     meta: dict[str, Any] = field(default_factory=dict)
 
     @property
-    def clock(self) -> FloatArray:
-        """The kernels' ``clock`` (see ``tabular.tabular_clock``): only its bin fields matter here."""
+    def bins(self) -> k.TimeBins:
+        """The state's time axis (``tabular.time_bins``), as the kernels take it."""
         if self.q.ndim == 3:
-            return np.array([0.0, 0.0, 0.0, 1.0, 1.0, 0.0])
+            return k.NO_TIME_BINS
         bins = self.meta["time_bins"]
-        return np.array([0.0, 0.0, float(bins["origin"]), float(bins["width"]), float(self.q.shape[0]), 0.0])
+        return k.TimeBins(float(bins["origin"]), float(bins["width"]), int(self.q.shape[0]))
 
     @property
     def position_only(self) -> bool:
         return self.q.ndim == 3
 
     def time_bin(self, times: FloatArray) -> NDArray[np.int64]:
-        c = self.clock
-        return np.clip(((np.asarray(times) - c[2]) / c[3]).astype(np.int64), 0, int(c[4]) - 1)
+        b = self.bins
+        return np.clip(((np.asarray(times) - b.origin) / b.width).astype(np.int64), 0, b.size - 1)
 
     def act(self, positions: FloatArray, times: FloatArray | None = None) -> NDArray[np.int64]:
         j, i = cell_index(self.bounds, self.q.shape[-3:-1], positions)
@@ -144,7 +144,7 @@ class TabularPolicy:
         )
         flat_q = np.ascontiguousarray(self.q.reshape(-1, self.q.shape[-1]))
         t0 = world.departure_or_default(departure)
-        _greedy_tabular(world.arrays, flat_q, nx, ny, self.clock, t0, np.ascontiguousarray(starts), *trace)
+        _greedy_tabular(world.arrays, flat_q, nx, ny, self.bins, t0, np.ascontiguousarray(starts), *trace)
         return trace
 
     def arrays(self) -> dict[str, np.ndarray]:

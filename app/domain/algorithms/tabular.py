@@ -92,7 +92,9 @@ def _run_episodes(
     q,
     nxc,
     nyc,
-    clock,
+    bins,
+    window_start,
+    window_length,
     alpha,
     gamma,
     epsilon,
@@ -105,13 +107,14 @@ def _run_episodes(
     first,
     count,
 ):  # type: ignore[no-untyped-def]
-    """``clock``: [departure window start, window length, time-bin origin, bin width, bins, longest dt]."""
+    """``count`` episodes from random starts, departing at random in [window_start, window_start + window_length] s;
+    ``bins`` the state's ``TimeBins``."""
     params = w.params
     max_steps = int(params[k.P_MAX_STEPS])
     for e in range(first, first + count):
         x, y = k.sample_start(w, rng)
-        t0 = clock[0] + (k.rng_next(rng) * clock[1] if clock[1] > 0.0 else 0.0)
-        s = k.state_index(params, clock, nxc, nyc, x, y, t0)
+        t0 = window_start + (k.rng_next(rng) * window_length if window_length > 0.0 else 0.0)
+        s = k.state_index(params, bins, nxc, nyc, x, y, t0)
         a = _choose(q, s, epsilon, rng)
         total = 0.0
         n = 0
@@ -120,7 +123,7 @@ def _run_episodes(
         for t in range(max_steps):
             x2, y2, r, _effort, _blocked, rch, done = k.env_step_at(w, x, y, a, t, k.step_start(params, t0, t, elapsed), reward_kind)
             elapsed += k.action_seconds(w, a)
-            s2 = k.state_index(params, clock, nxc, nyc, x2, y2, k.step_start(params, t0, t + 1, elapsed))
+            s2 = k.state_index(params, bins, nxc, nyc, x2, y2, k.step_start(params, t0, t + 1, elapsed))
             a2 = _choose(q, s2, epsilon, rng)
             if done:
                 td_target = r
@@ -140,12 +143,17 @@ def _run_episodes(
         steps[e] = n
 
 
-def tabular_clock(world: World, time_bins: int, departure_window: tuple[float, float] | None) -> np.ndarray:
-    """The time axis of a tabular state: bins over the departure window plus one full episode."""
+def departure_span(world: World, departure_window: tuple[float, float] | None) -> tuple[float, float]:
+    """(first departure, window length) s of training episodes: the window, or the field's first time alone."""
     lo, hi = departure_window or (world.start_time, world.start_time)
-    dt = world.vessel.longest_dt
-    span = (hi - lo) + world.max_steps * dt
-    return np.array([lo, hi - lo, lo, span / time_bins, float(time_bins), dt])
+    return lo, hi - lo
+
+
+def time_bins(world: World, count: int, departure_window: tuple[float, float] | None) -> k.TimeBins:
+    """The time axis of a tabular state: ``count`` bins over the departure window plus one full episode."""
+    lo, length = departure_span(world, departure_window)
+    span = length + world.max_steps * world.vessel.longest_dt
+    return k.TimeBins(lo, span / count, count)
 
 
 def train_tabular(
@@ -161,7 +169,8 @@ def train_tabular(
     """Train SARSA (``sarsa=True``) or Q-learning from random starts (and departures in the window); seeded."""
     cfg = config or TabularConfig()
     a = world.arrays
-    clock = tabular_clock(world, cfg.time_bins, departure_window)
+    bins = time_bins(world, cfg.time_bins, departure_window)
+    window_start, window_length = departure_span(world, departure_window)
     q = np.zeros((cfg.time_bins * cfg.grid_y * cfg.grid_x, world.n_actions))
     rng = k.seed_state(seed)
     log = EpisodeLog(episodes)
@@ -173,7 +182,9 @@ def train_tabular(
             q,
             cfg.grid_x,
             cfg.grid_y,
-            clock,
+            bins,
+            window_start,
+            window_length,
             cfg.alpha,
             cfg.gamma,
             cfg.epsilon,
@@ -190,7 +201,7 @@ def train_tabular(
         log.report(callback)
     meta: dict[str, object] = {"algorithm": "sarsa" if sarsa else "qlearning", "reward": reward.value, "hyperparameters": cfg.to_dict()}
     if cfg.time_bins > 1:
-        meta["time_bins"] = {"origin": float(clock[2]), "width": float(clock[3])}
+        meta["time_bins"] = {"origin": float(bins.origin), "width": float(bins.width)}
         policy = TabularPolicy(q.reshape(cfg.time_bins, cfg.grid_y, cfg.grid_x, world.n_actions), world.bounds, meta)
     else:
         policy = TabularPolicy(q.reshape(cfg.grid_y, cfg.grid_x, world.n_actions), world.bounds, meta)

@@ -37,7 +37,7 @@ step's loops they were over half of its time. A vortex's ``expm1`` is computed i
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -551,15 +551,25 @@ def grid_cell(params, nxc, nyc, x, y):  # type: ignore[no-untyped-def]
     return j * nxc + i
 
 
+class TimeBins(NamedTuple):
+    """The time axis of a tabular state: ``size`` bins of ``width`` s from ``origin`` s (1 bin: no time axis)."""
+
+    origin: float
+    width: float
+    size: int
+
+
+NO_TIME_BINS = TimeBins(0.0, 1.0, 1)
+
+
 @njit(cache=True, nogil=True, inline="always")
-def state_index(params, clock, nxc, nyc, x, y, now):  # type: ignore[no-untyped-def]
-    """Flat tabular state ``bin * nyc * nxc + cell``; ``clock`` [.., .., origin, width, bins, ..] (1 bin: no time axis)."""
+def state_index(params, bins, nxc, nyc, x, y, now):  # type: ignore[no-untyped-def]
+    """Flat tabular state ``bin * nyc * nxc + cell`` of a vessel at (x, y) at field time ``now`` s; ``bins`` a ``TimeBins``."""
     cell = grid_cell(params, nxc, nyc, x, y)
-    bins = int(clock[4])
-    if bins == 1:
+    if bins.size == 1:
         return cell
-    b = int((now - clock[2]) / clock[3])
-    b = min(max(b, 0), bins - 1)
+    b = int((now - bins.origin) / bins.width)
+    b = min(max(b, 0), bins.size - 1)
     return b * nxc * nyc + cell
 
 
