@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             episodes, hp = args.dqn_episodes, {"threads": args.threads}
         result = train(world, algorithm, Reward.ENERGY, episodes, 0, hp)
-        paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts), planned)
+        paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts, scenario.departure), planned)
         reached = sum(p.reached for p in paths)
         ratios = [p.effort_ratio for p in paths if p.reached and p.effort_ratio is not None]
         mean = float(np.mean(ratios)) if reached == len(paths) else float("inf")

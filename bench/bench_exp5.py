@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             for seed in range(args.seeds):
                 result = train(world, algorithm, reward, episodes, seed, hyperparameters=None)
                 seconds.append(result.wall_seconds)
-                seeds_paths.append(attach_effort_ratios(rollout(world, result.policy, scenario.starts), planner))
+                seeds_paths.append(attach_effort_ratios(rollout(world, result.policy, scenario.starts, scenario.departure), planner))
             # Mean over seeds, start by start (a PathResult per start carrying the means).
             mean_paths = []
             for i in range(len(scenario.starts)):

@@ -49,7 +49,7 @@ DAY = 86_400.0
 def strategies(scenario: Scenario, replan_every: float) -> tuple[dict[str, list[float]], dict[str, float], list[float]]:
     """Effort per start of each strategy through time, seconds per query, and timed's beyond_data_s."""
     world = scenario.world
-    t0 = world.departure_or_default(scenario.departure)
+    t0 = scenario.departure
     efforts: dict[str, list[float]] = {}
     seconds: dict[str, float] = {}
     beyond: list[float] = []

@@ -62,7 +62,7 @@ def run_one(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
     result = train(world, Algorithm(algorithm), Reward(reward), episodes, seed)
     cpu = time.process_time() - cpu
     planner = Planner(world).routes(scenario.starts)
-    paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts), planner)
+    paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts, scenario.departure), planner)
     return {
         "scenario": name,
         "algorithm": algorithm,
@@ -124,7 +124,7 @@ def dqn_wall_time(episodes: int, algorithms: list[str], seeds: int, threads: int
             cpu = time.process_time()
             result = train(world, algorithm, Reward.ENERGY, episodes, seed)
             cpu = time.process_time() - cpu
-            paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts), planner)
+            paths = attach_effort_ratios(rollout(world, result.policy, scenario.starts, scenario.departure), planner)
             ratios = [p.effort_ratio if p.effort_ratio is not None else float("nan") for p in paths]
             rows.append(
                 {

@@ -190,7 +190,7 @@ def _time_arg(scenario: Scenario, text: str, field: str, in_data: bool = True) -
 def _departure(scenario: Scenario, text: str | None) -> float:
     """``--departure``: ISO on geographic fields, seconds on metric ones; default the scenario's, then the field's first
     time (resolved here once: the domain takes a number)."""
-    return scenario.world.departure_or_default(scenario.departure) if text is None else _time_arg(scenario, text, "departure")
+    return scenario.departure if text is None else _time_arg(scenario, text, "departure")
 
 
 def _departure_window(scenario: Scenario, text: str | None) -> tuple[float, float] | None:

@@ -126,7 +126,7 @@ def run_experiment(
                 bar.set_postfix_str(f"{algorithm.value}/{reward.value}/seed {seed}")
                 result = train(world, algorithm, reward, episodes, seed)
                 run.results.append(result)
-                run.paths.append(attach_effort_ratios(rollout(world, result.policy, scenario.starts), planner))
+                run.paths.append(attach_effort_ratios(rollout(world, result.policy, scenario.starts, scenario.departure), planner))
                 bar.update(1)
             runs.append(run)
     bar.close()

@@ -13,7 +13,7 @@ import numpy as np
 
 from app.domain.data_span import check_in_data
 from app.domain.errors import InvalidInput
-from app.domain.fields.base import Bounds, FloatArray, FlowField, is_geographic_flow
+from app.domain.fields.base import Bounds, FloatArray, FlowField, is_geographic_flow, start_time
 from app.domain.fields.lamb import LambField, Vortex
 from app.domain.geo import resolve_geographic_keys
 from app.domain.navigation.defaults import ProblemDefaults, problem_defaults
@@ -37,8 +37,9 @@ class Scenario:
     max_steps: int = DEFAULT_MAX_STEPS
     defaults: ProblemDefaults | None = None
     """What the problem gets where the scenario is silent (episodes, tabular grid): see ``navigation.defaults``."""
-    departure: float | None = None
-    """Field time (s; UNIX s on geographic fields) the routes leave at; None: the field's first time."""
+    departure: float = 0.0
+    """Field time (s; UNIX s on geographic fields) the routes leave at: ``parse_scenario`` resolves an absent one
+    to the field's first time, once (an analytic field's first time is 0)."""
 
     @cached_property
     def world(self) -> World:
@@ -137,7 +138,7 @@ def parse_scenario(data: Any, base_dir: Path = Path(".")) -> Scenario:
     max_steps = data.get("max_steps", defaults.max_steps)
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise InvalidInput("scenario.max_steps", "must be a positive integer")
-    departure = None if data.get("departure") is None else parse_departure(data["departure"], flow, "scenario.departure")
+    departure = start_time(flow) if data.get("departure") is None else parse_departure(data["departure"], flow, "scenario.departure")
     scenario = Scenario(
         name,
         flow,

@@ -158,7 +158,7 @@ class NavigationEnv(gymnasium.Env[NDArray[Any], np.int64]):
             a = self.world.arrays
             self.position = np.array(kernels.sample_start(a, self._starts))
         if options and "departure" in options:
-            self.departure = self.world.departure_or_default(float(options["departure"]))
+            self.departure = self.world.check_departure(float(options["departure"]))
         else:
             self.departure = _departure(self.window, self._starts)
         self.t = 0
@@ -244,7 +244,7 @@ class NavigationVectorEnv(gymnasium.vector.VectorEnv[NDArray[Any], NDArray[np.in
         if options and "starts" in options:
             starts = np.asarray(options["starts"], dtype=np.float64).reshape(self.num_envs, 2)
             self.world.check_all_free("starts", starts)
-            self.env.reset(starts, float(options.get("departure", self.window[0])))
+            self.env.place(starts, float(options.get("departure", self.window[0])))
         else:
             self._new_starts(np.ones(self.num_envs, dtype=bool))
         self._autoreset[:] = False

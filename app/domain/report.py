@@ -53,7 +53,7 @@ def zero_shot(report: ExperimentReport, vortex: int, percent: float) -> ZeroShot
     planner = Planner(moved.world).routes(starts)
     runs = []
     for run in report.runs:
-        paths = [attach_effort_ratios(rollout(moved.world, r.policy, starts), planner) for r in run.results]
+        paths = [attach_effort_ratios(rollout(moved.world, r.policy, starts, moved.departure), planner) for r in run.results]
         runs.append(RunSummary(run.algorithm, run.reward, run.results, paths))
     return ZeroShot(moved, vortex, percent, planner, runs)
 

@@ -197,7 +197,7 @@ class RouteService:
         key: Any,
         world: World,
         starts: list[Start],
-        departure: float | None = None,
+        departure: float,
         strategy: Strategy = Strategy.TIMED,
         cancel: CancelFlag | None = None,
         knobs: tuple[str, str] = ("starts", "vessel.speed"),
@@ -208,7 +208,7 @@ class RouteService:
         On a time-varying field the missing routes' work is estimated first (``knobs``: the starts' key and what
         a ``replan``'s re-plan count is refused naming), and ``cancel`` stops it. With ``arrive_by`` (s) the
         time-dependent search meets that deadline, on a static field too (time matters to a deadline)."""
-        t0 = world.departure_or_default(departure)  # the domain takes the departure as a number
+        t0 = world.check_departure(departure)
         one_search = world.flow.is_static and arrive_by is None
         if not one_search:
             key = (key, strategy.value, t0, arrive_by)
@@ -239,7 +239,7 @@ class RouteService:
         world: World,
         policy: AnyPolicy,
         starts: list[Start],
-        departure: float | None = None,
+        departure: float,
         strategy: Strategy = Strategy.TIMED,
         cancel: CancelFlag | None = None,
         starts_key: str = "starts",
@@ -274,7 +274,7 @@ class RouteService:
         starts, where = metric_points(ctx.geo, starts, starts_lonlat, "starts", many=True)
         check_starts(ctx.world, starts, self.max_starts, where, ctx.geo)
         points = [(float(x), float(y)) for x, y in starts]
-        t0 = None if departure is None else parse_departure(departure, ctx.world.flow)
+        t0 = ctx.world.start_time if departure is None else parse_departure(departure, ctx.world.flow)  # resolved here, once
         deadline = parse_arrive_by(arrive_by, ctx.world.flow, reference)
         pkey = planner_key(ctx.field_id, ctx.spec)
         routes = self._policy_routes(("job", ctx.job_id), pkey, ctx.world, ctx.policy, points, t0, reference, cancel, where, deadline)
@@ -287,7 +287,7 @@ class RouteService:
         starts, where = metric_points(geo, body.starts, body.starts_lonlat, "starts", many=True)
         check_starts(problem.world, starts, self.max_starts, where, geo)
         points = [(float(x), float(y)) for x, y in starts]
-        t0 = None if body.departure is None else parse_departure(body.departure, problem.flow)
+        t0 = problem.world.start_time if body.departure is None else parse_departure(body.departure, problem.flow)  # resolved here, once
         pkey = planner_key(field_id, problem.spec)
         if body.strategy == ALL:  # one timed search: static's and replan's effort_ratio yardstick, and timed's answer
             if body.arrive_by is not None:
@@ -333,7 +333,7 @@ class RouteService:
         world = world_for(f"{ctx.field_id}:v{move_vortex}:{float(percent)!r}", moved, ctx.spec)
         check_starts(world, starts, self.max_starts, where, ctx.geo)
         points = [(float(x), float(y)) for x, y in starts]
-        paths = self._policy_routes(("eval", ctx.job_id, move_vortex, float(percent)), key, world, ctx.policy, points, None, Strategy.TIMED, cancel, where)
+        paths = self._policy_routes(("eval", ctx.job_id, move_vortex, float(percent)), key, world, ctx.policy, points, world.start_time, Strategy.TIMED, cancel, where)
         field = {
             "source": "lamb",
             "bounds": moved.bounds.to_dict(),

@@ -30,7 +30,7 @@ def test_qlearning_solves_the_corridor(corridor_world: World) -> None:
     for seed in range(20):
         result = train(corridor_world, Algorithm.QLEARNING, Reward.ENERGY, 6000, seed=seed, hyperparameters={"grid_x": 30, "grid_y": 12})
         assert result.goal_rate > 0.95, seed
-        for p in rollout(corridor_world, result.policy, np.array([[3.0, 3.0], [5.0, 10.0]])):
+        for p in rollout(corridor_world, result.policy, np.array([[3.0, 3.0], [5.0, 10.0]]), corridor_world.start_time):
             reached += p.reached
             # It must go round the wall (the wall spans x 14..16 below y = 8).
             assert not p.reached or p.points[:, 1].max() > 8.0, seed
@@ -48,7 +48,7 @@ def test_sarsa_learns_the_corridor(corridor_world: World) -> None:
 def test_dqn_solves_the_channel(channel_world: World, algorithm: Algorithm) -> None:
     torch.set_num_threads(1)
     result = train(channel_world, algorithm, Reward.ENERGY, 1000, seed=0, hyperparameters=SMALL_DQN)
-    paths = rollout(channel_world, result.policy, np.array([[3.0, 3.0], [4.0, 1.0], [2.0, 5.0]]))
+    paths = rollout(channel_world, result.policy, np.array([[3.0, 3.0], [4.0, 1.0], [2.0, 5.0]]), channel_world.start_time)
     assert all(p.reached for p in paths)
     # Up the channel: about 20 steps of 1.5 m; a random walk would not arrive in 60.
     assert all(p.steps <= 30 for p in paths)
@@ -187,8 +187,8 @@ def test_compiled_tabular_rollout_equals_stepwise(corridor_world: World) -> None
     policy = result.policy
     assert isinstance(policy, TabularPolicy)
     starts = np.random.default_rng(3).uniform([0.5, 0.5], [13.5, 11.5], (40, 2))
-    fast = policy.greedy_trace(corridor_world, starts)
-    slow = stepwise_trace(corridor_world, policy, starts)
+    fast = policy.greedy_trace(corridor_world, starts, corridor_world.start_time)
+    slow = stepwise_trace(corridor_world, policy, starts, corridor_world.start_time)
     assert np.array_equal(fast.steps, slow.steps) and np.array_equal(fast.reached, slow.reached)
     assert np.array_equal(fast.moved, slow.moved)
     assert np.allclose(fast.effort, slow.effort)

@@ -12,7 +12,7 @@ from app.domain.fields import GriddedField
 from app.domain.geo import BBox, geojson_obstacles, lonlat_to_xy, parse_bbox, resolve_geographic_keys, xy_to_lonlat
 from app.domain.navigation.paths import PathResult
 from app.domain.navigation.vessel import Vessel
-from app.domain.navigation.world import World
+from app.domain.navigation.world import Legs, World
 from app.domain.routes import build_route
 
 SQUARE = [[-45.2, -27.2], [-45.0, -27.2], [-45.0, -27.0], [-45.2, -27.0], [-45.2, -27.2]]
@@ -110,7 +110,8 @@ def test_route_values_carry_lonlat_only_on_geographic_fields() -> None:
     box = BBox(-46, -28, -44, -26)
     field = _geo_field(box)
     points = box.frame.to_xy(np.array([[-45.5, -27.5], [-45.0, -27.0]]))
-    path = PathResult((float(points[0, 0]), float(points[0, 1])), True, 1, 1.0, 1.0, 1.0, points)
+    legs = Legs(np.array([1.0]), np.array([0.0, 1.0]), np.array([0.0]))
+    path = PathResult((float(points[0, 0]), float(points[0, 1])), True, 1, 1.0, 1.0, 1.0, points, legs=legs)
     d = build_route(path, World(field, tuple(points[1]), Vessel(step_length=5_000.0))).public  # type: ignore[arg-type]
     np.testing.assert_allclose(d["lonlat"], [[-45.5, -27.5], [-45.0, -27.0]], atol=1e-6)
     np.testing.assert_allclose(d["start_lonlat"], [-45.5, -27.5], atol=1e-6)

@@ -28,7 +28,7 @@ def test_sixteen_headings() -> None:
 def test_effort_on_uniform_current_by_hand() -> None:
     """Current (0.3, -0.2), heading east at 1 m/s for 3 m: E = ((1 - 0.3)^2 + 0.2^2) * 3 s."""
     world = World(uniform_field(0.3, -0.2), (35.0, 25.0), Vessel(speed=1.0, step_length=3.0))
-    x, y, reward, effort, blocked, reached, done = step_one(world, (10.0, 10.0), 0, 0, Reward.ENERGY)
+    x, y, reward, effort, blocked, reached, done = step_one(world, (10.0, 10.0), 0, 0, Reward.ENERGY, world.start_time)
     assert (x, y) == pytest.approx((13.0, 10.0))
     assert effort == pytest.approx(((1 - 0.3) ** 2 + 0.2**2) * 3.0)
     assert reward == pytest.approx(-effort)
@@ -38,7 +38,7 @@ def test_effort_on_uniform_current_by_hand() -> None:
 def test_effort_scales_with_kappa_beta_and_speed() -> None:
     """beta = 3, kappa = 2, speed 2 m/s heading north in still water: 2 * 2^3 * (3 m / 2 m/s)."""
     world = World(uniform_field(0.0, 0.0), (35.0, 25.0), Vessel(speed=2.0, step_length=3.0, kappa=2.0, beta=3.0))
-    effort = step_one(world, (10.0, 10.0), 4, 0, Reward.ENERGY)[3]
+    effort = step_one(world, (10.0, 10.0), 4, 0, Reward.ENERGY, world.start_time)[3]
     assert effort == pytest.approx(2 * 2.0**3 * 1.5)
 
 
@@ -51,13 +51,13 @@ def test_effort_of_a_vortex_step_matches_fine_quadrature() -> None:
     still = np.array([1.0, 0.0]) - field.velocity(pts)
     fine = float(np.mean(np.sum(still**2, axis=1)) * 3.0)
     # 8-sample midpoint rule: within 0.5 % of the exact integral on a 3 m step.
-    assert world.polyline_effort(np.vstack([a, b])) == pytest.approx(fine, rel=5e-3)
+    assert world.polyline_effort(np.vstack([a, b]), world.start_time) == pytest.approx(fine, rel=5e-3)
 
 
 def test_blocked_step_stays_and_pays_obstacle_penalty() -> None:
     wall = np.array([[11.0, 0.0], [12.0, 0.0], [12.0, 30.0], [11.0, 30.0]])
     world = World(uniform_field(0.1, 0.0), (35.0, 25.0), Vessel(step_length=3.0), (wall,))
-    x, y, reward, effort, blocked, _, _ = step_one(world, (10.0, 10.0), 0, 0, Reward.ENERGY)
+    x, y, reward, effort, blocked, _, _ = step_one(world, (10.0, 10.0), 0, 0, Reward.ENERGY, world.start_time)
     assert blocked and (x, y) == (10.0, 10.0)
     hold = 0.1**2 * 3.0  # holding station against the current for dt
     assert effort == pytest.approx(hold)
@@ -66,7 +66,7 @@ def test_blocked_step_stays_and_pays_obstacle_penalty() -> None:
 
 def test_leaving_the_workspace_is_blocked() -> None:
     world = World(uniform_field(0.0, 0.0), (35.0, 25.0), Vessel(step_length=3.0))
-    assert step_one(world, (1.0, 10.0), 8, 0, Reward.ENERGY)[4]  # west out of x_min = 0
+    assert step_one(world, (1.0, 10.0), 8, 0, Reward.ENERGY, world.start_time)[4]  # west out of x_min = 0
 
 
 def test_thin_obstacle_between_samples_is_still_caught() -> None:
@@ -74,23 +74,23 @@ def test_thin_obstacle_between_samples_is_still_caught() -> None:
     wall = np.array([[11.5, 0.0], [11.85, 0.0], [11.85, 30.0], [11.5, 30.0]])
     world = World(uniform_field(0.0, 0.0), (35.0, 25.0), Vessel(step_length=3.0), (wall,))
     for x0 in np.linspace(8.6, 11.4, 15):
-        assert step_one(world, (float(x0), 10.0), 0, 0, Reward.ENERGY)[4]
+        assert step_one(world, (float(x0), 10.0), 0, 0, Reward.ENERGY, world.start_time)[4]
 
 
 def test_timeout_adds_goal_distance_penalty() -> None:
     world = World(uniform_field(0.0, 0.0), (35.0, 25.0), Vessel(step_length=3.0), max_steps=5)
-    x, y, reward, effort, _, reached, done = step_one(world, (10.0, 10.0), 0, 4, Reward.ENERGY)
+    x, y, reward, effort, _, reached, done = step_one(world, (10.0, 10.0), 0, 4, Reward.ENERGY, world.start_time)
     assert done and not reached
     assert reward == pytest.approx(-effort - 5.0 * math.hypot(35 - x, 25 - y))
 
 
 def test_lan_reward_by_hand() -> None:
     world = World(uniform_field(0.0, 0.0), (35.0, 25.0), Vessel(step_length=3.0))
-    x, y, reward, *_ = step_one(world, (10.0, 10.0), 0, 7, Reward.LAN)
+    x, y, reward, *_ = step_one(world, (10.0, 10.0), 0, 7, Reward.LAN, world.start_time)
     d = math.hypot(35 - x, 25 - y)
     assert reward == pytest.approx(-1.0 * 5.0 * d + 0.1 * 7)
     # Arriving: + r_ter, and the terminal distance term.
-    x, y, reward, _, _, reached, done = step_one(world, (31.0, 25.0), 0, 3, Reward.LAN)
+    x, y, reward, _, _, reached, done = step_one(world, (31.0, 25.0), 0, 3, Reward.LAN, world.start_time)
     assert reached and done
     d = math.hypot(35 - x, 25 - y)
     assert reward == pytest.approx(-5.0 * d + 0.1 * 3 + 100.0 - 5.0 * d)
@@ -99,7 +99,7 @@ def test_lan_reward_by_hand() -> None:
 def test_goal_reached_within_radius() -> None:
     world = World(uniform_field(0.0, 0.0), (35.0, 25.0), Vessel(step_length=3.0))
     assert world.radius == 3.0
-    *_, reached, done = step_one(world, (29.5, 25.0), 0, 0, Reward.ENERGY)
+    *_, reached, done = step_one(world, (29.5, 25.0), 0, 0, Reward.ENERGY, world.start_time)
     assert reached and done
 
 
@@ -114,7 +114,7 @@ def test_vector_env_equals_single_steps() -> None:
         actions = rng.integers(0, 16, 64)
         res = env.step(actions)
         for n in range(64):
-            single = step_one(world, (positions[n, 0], positions[n, 1]), int(actions[n]), t, Reward.ENERGY)
+            single = step_one(world, (positions[n, 0], positions[n, 1]), int(actions[n]), t, Reward.ENERGY, world.start_time)
             assert (res.positions[n, 0], res.positions[n, 1]) == pytest.approx(single[:2])
             assert res.rewards[n] == pytest.approx(single[2])
             assert res.efforts[n] == pytest.approx(single[3])

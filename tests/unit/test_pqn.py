@@ -102,7 +102,7 @@ def test_pqn_solves_the_channel(channel_world: World) -> None:
     result = train(
         channel_world, Algorithm.PQN, Reward.ENERGY, 1500, seed=0, hyperparameters={"num_envs": 64, "rollout_steps": 8, "threads": 1}
     )
-    paths = rollout(channel_world, result.policy, np.array([[3.0, 3.0], [4.0, 1.0], [2.0, 5.0]]))
+    paths = rollout(channel_world, result.policy, np.array([[3.0, 3.0], [4.0, 1.0], [2.0, 5.0]]), channel_world.start_time)
     assert all(p.reached for p in paths)
     assert all(p.steps <= 30 for p in paths)  # up the channel: about 20 steps of 1.5 m
 

@@ -37,7 +37,7 @@ def test_a_loop_is_cut_at_its_return_with_a_cycle_reason(still_water: World) -> 
     Effort of a still-water step: kappa * speed^2 * dt = 1 * 1 * 1.5 = 1.5.
     """
     policy = TabularPolicy(looping_table(), BOUNDS, {"algorithm": "sarsa"})
-    (path,) = rollout(still_water, policy, np.array([[9.0, 6.0]]))
+    (path,) = rollout(still_water, policy, np.array([[9.0, 6.0]]), still_water.start_time)
     assert not path.reached and path.steps == 2
     np.testing.assert_allclose(path.points, [[9.0, 6.0], [10.5, 6.0], [9.0, 6.0]], atol=1e-12)
     assert path.effort == pytest.approx(3.0) and path.time == pytest.approx(3.0) and path.distance == pytest.approx(3.0)
@@ -48,13 +48,13 @@ def test_a_loop_is_cut_at_its_return_with_a_cycle_reason(still_water: World) -> 
 
 def test_a_route_that_arrives_is_not_touched(still_water: World) -> None:
     policy = TabularPolicy(looping_table(), BOUNDS, {"algorithm": "sarsa"})
-    (path,) = rollout(still_water, policy, np.array([[13.0, 3.0]]))  # east of the loop: straight to the goal
+    (path,) = rollout(still_water, policy, np.array([[13.0, 3.0]]), still_water.start_time)  # east of the loop: straight to the goal
     assert path.reached and "reason" not in path.extra and path.steps == 9  # 13 + 9 * 1.5 = 26.5, within 1.5 m of 27
 
 
 def test_a_time_aware_policy_is_not_cut(still_water: World) -> None:
     """With time bins the same place can mean another action later: no cycle is proven, the route runs to max_steps."""
     policy = TabularPolicy(looping_table(bins=2), BOUNDS, {"algorithm": "sarsa", "time_bins": {"origin": 0.0, "width": 1e9}})
-    (path,) = rollout(still_water, policy, np.array([[9.0, 6.0]]))
+    (path,) = rollout(still_water, policy, np.array([[9.0, 6.0]]), still_water.start_time)
     assert path.steps == 60 and "reason" not in path.extra
     assert build_route(path, still_water).reason.startswith("max_steps (60)")  # type: ignore[union-attr]

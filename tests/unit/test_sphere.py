@@ -89,7 +89,7 @@ def test_every_step_is_its_length_on_the_ground_with_its_true_heading(atlantic: 
     actions = np.arange(len(starts)) % 16
     ends, efforts = [], []
     for (x, y), a in zip(starts, actions, strict=True):
-        x1, y1, _r, effort, blocked, _reached, _done = step_one(atlantic, (x, y), int(a), 0, Reward.ENERGY)
+        x1, y1, _r, effort, blocked, _reached, _done = step_one(atlantic, (x, y), int(a), 0, Reward.ENERGY, atlantic.start_time)
         assert not blocked
         ends.append((x1, y1))
         efforts.append(effort)
@@ -116,16 +116,17 @@ def test_a_route_across_the_box_is_its_geodesic_length_and_effort(atlantic: Worl
     """A rollout of up to 400 steps across the box: distance, time and effort against the geodesics of its lon/lat points."""
     frame = atlantic.flow.geo  # type: ignore[attr-defined]
     start = frame.to_xy(np.array([[-45.0, 37.5]]))
-    (path,) = rollout(atlantic, Heading(action), start)
+    (path,) = rollout(atlantic, Heading(action), start, atlantic.start_time)
     moved = np.flatnonzero(np.any(np.diff(path.points, axis=0) != 0, axis=1))
     assert len(moved) > 40
     lonlat = frame.to_lonlat(path.points[: moved[-1] + 2])
     length, _ = geodesic_legs(lonlat)
     assert path.distance == pytest.approx(length.sum(), rel=0.005)
     legs = lonlat[np.concatenate([moved, [moved[-1] + 1]])]  # the points the vessel moved between
-    moved_effort = float(np.sum(atlantic.step_efforts(path.points)[moved]))
+    assert path.legs is not None
+    moved_effort = float(np.sum(path.legs.effort[moved]))  # the rollout's own step efforts
     assert moved_effort == pytest.approx(expected_effort(legs, 1.0), rel=0.005)
-    assert atlantic.polyline_effort(path.points[[*moved, moved[-1] + 1]]) == pytest.approx(moved_effort, rel=1e-9)
+    assert atlantic.polyline_effort(path.points[[*moved, moved[-1] + 1]], atlantic.start_time) == pytest.approx(moved_effort, rel=1e-9)
 
 
 def test_point_times_run_on_the_ground_clock_of_learned_and_planned_routes(atlantic: World) -> None:
@@ -133,15 +134,16 @@ def test_point_times_run_on_the_ground_clock_of_learned_and_planned_routes(atlan
     planner's polyline leg its geodesic length over the speed (by frame metres, a day from 10°S to 40°S was 45 min off)."""
     frame = atlantic.flow.geo  # type: ignore[attr-defined]
     dt = atlantic.vessel.step_length / atlantic.vessel.speed
-    (path,) = rollout(atlantic, Heading(3), frame.to_xy(np.array([[-45.0, 37.5]])))
-    times = atlantic.point_times(path.points, path.departure)
+    (path,) = rollout(atlantic, Heading(3), frame.to_xy(np.array([[-45.0, 37.5]])), atlantic.start_time)
+    assert path.legs is not None
+    times = path.departure + path.legs.time  # the rollout's own clock
     assert np.diff(times) == pytest.approx(np.full(len(times) - 1, dt), rel=1e-3)
     assert times[0] == path.departure and times[-1] - times[0] == pytest.approx(path.time, rel=1e-4)
     lonlat = np.column_stack([np.full(31, -30.0), np.linspace(20.0, 50.0, 31)])
     lonlat[::3, 1] += 0.3  # uneven legs
     points = frame.to_xy(lonlat)
     length, _ = geodesic_legs(lonlat)
-    legs = np.diff(atlantic.point_times(points, 100.0))
+    legs = np.diff(atlantic.legs(points, 100.0).time)
     assert legs == pytest.approx(length / atlantic.vessel.speed, rel=0.002)
     frame_legs = np.hypot(*np.diff(points, axis=0).T) / atlantic.vessel.speed
     assert np.abs(frame_legs - legs).max() > 0.2 * legs.max()  # frame metres are not the ground's here
@@ -155,7 +157,7 @@ def test_goal_distance_is_ground_metres(atlantic: World) -> None:
         # Start two steps plus factor away due west, heading east: the step ends factor steps west of the goal.
         lon, lat, _ = GEOD.fwd(goal_ll[0], goal_ll[1], -90.0, (1.0 + factor) * 20_000.0)
         x, y = frame.to_xy(np.array([[lon, lat]]))[0]
-        out = step_one(atlantic, (x, y), 0, 0, Reward.ENERGY)
+        out = step_one(atlantic, (x, y), 0, 0, Reward.ENERGY, atlantic.start_time)
         assert bool(out[5]) is reached
 
 
@@ -221,7 +223,7 @@ def test_glorys_basin_steps_and_routes_are_geodesic() -> None:
     checked = 0
     for i, (x, y) in enumerate(starts):
         a = i % 16
-        x1, y1, _r, effort, blocked, _reached, _done = step_one(world, (x, y), a, 0, Reward.ENERGY)
+        x1, y1, _r, effort, blocked, _reached, _done = step_one(world, (x, y), a, 0, Reward.ENERGY, world.start_time)
         if blocked:
             continue
         checked += 1
@@ -236,7 +238,7 @@ def test_glorys_basin_steps_and_routes_are_geodesic() -> None:
         want = np.mean((np.cos(h) - uv[:, 0]) ** 2 + (np.sin(h) - uv[:, 1]) ** 2) * dist
         assert effort == pytest.approx(want, rel=0.005)
     assert checked > 200
-    (path,) = rollout(world, Heading(2), frame.to_xy(np.array([[-62.0, -60.0]])))  # north-east across the Drake Passage's lee
+    (path,) = rollout(world, Heading(2), frame.to_xy(np.array([[-62.0, -60.0]])), world.start_time)  # north-east across the Drake Passage's lee
     lonlat = frame.to_lonlat(path.points)
     length, _ = geodesic_legs(lonlat)
     assert length.sum() > 500_000 and path.distance == pytest.approx(length.sum(), rel=0.005)

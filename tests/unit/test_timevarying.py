@@ -81,13 +81,13 @@ def test_one_snapshot_is_exactly_the_static_field() -> None:
     static = World(GriddedField(x, y, u, v), (25.0, 15.0), Vessel(step_length=2.0))
     one = World(GriddedField(x, y, u[None], v[None], times=np.array([5000.0])), (25.0, 15.0), Vessel(step_length=2.0))
     pts = np.array([[1.0, 1.0], [12.0, 7.0], [20.0, 18.0], [29.0, 3.0]])
-    for departure in (None, -1e5, 0.0, 7e5):
-        assert static.polyline_effort(pts, departure) == one.polyline_effort(pts, departure) == static.polyline_effort(pts)
+    for departure in (-1e5, 0.0, 5000.0, 7e5):
+        assert static.polyline_effort(pts, departure) == one.polyline_effort(pts, departure) == static.polyline_effort(pts, static.start_time)
     lamb = LambField(Bounds(0, 120, 0, 100), (Vortex(30, 30, 10, -50), Vortex(70, 70, 10, 50)))
     still = LambField(lamb.bounds, tuple(Vortex(v.x, v.y, v.delta, v.gamma, 0.0, 0.0) for v in lamb.vortices))
     a, b = World(lamb, (110, 90), Vessel()), World(still, (110, 90), Vessel())
     line = np.array([[10.0, 20.0], [60.0, 50.0], [110.0, 90.0]])
-    assert a.polyline_effort(line, 123.0) == b.polyline_effort(line)
+    assert a.polyline_effort(line, 123.0) == b.polyline_effort(line, b.start_time)
 
 
 def test_static_tabular_learning_ignores_the_time_axis() -> None:
@@ -97,7 +97,7 @@ def test_static_tabular_learning_ignores_the_time_axis() -> None:
     again = train(world, Algorithm.QLEARNING, Reward.ENERGY, 300, 3)
     np.testing.assert_array_equal(one.policy.q, again.policy.q)
     starts = np.array([[10.0, 20.0], [80.0, 10.0]])
-    early, late = rollout(world, one.policy, starts), rollout(world, one.policy, starts, departure=5e4)
+    early, late = rollout(world, one.policy, starts, world.start_time), rollout(world, one.policy, starts, departure=5e4)
     assert [p.effort for p in early] == [p.effort for p in late]
     assert late[0].departure == 5e4 and late[0].to_dict()["arrival"] == pytest.approx(5e4 + late[0].time)
 
@@ -216,7 +216,7 @@ def test_timed_planner_is_within_two_percent_of_brute_force(drift: tuple[float, 
     assert route.reached
     assert route.effort == pytest.approx(exact, rel=0.02)
     # The route's own accounting is the time-integrated effort of its points.
-    assert route.effort == pytest.approx(world.polyline_effort(route.points), rel=1e-9)
+    assert route.effort == pytest.approx(world.polyline_effort(route.points, world.start_time), rel=1e-9)
 
 
 def test_arrive_by_around_an_island_is_the_brute_force_optimum() -> None:
@@ -235,7 +235,7 @@ def test_arrive_by_around_an_island_is_the_brute_force_optimum() -> None:
     exact = brute_force(world, planner.cell, (1, 6), 16, deadline)
     assert route.reached and route.time <= deadline
     assert route.effort == pytest.approx(exact, rel=0.02)
-    assert route.effort == pytest.approx(world.polyline_effort(route.points), rel=1e-9)
+    assert route.effort == pytest.approx(world.polyline_effort(route.points, world.start_time), rel=1e-9)
 
 
 def test_strategies_through_time_order() -> None:

@@ -108,7 +108,8 @@ def test_speeds_choose_per_leg_and_the_clock_follows_them() -> None:
     legs = np.hypot(*np.diff(route.points, axis=0).T)
     assert route.time == pytest.approx(float((legs / route.leg_speeds).sum()), rel=1e-9)
     assert max(leg_needs(route, 0.5)) <= 0.5 + 1e-9
-    times = world.point_times(route.points, route.departure, route.leg_speeds)
+    assert route.legs is not None
+    times = route.legs.time
     assert times[-1] - times[0] == pytest.approx(route.time, rel=1e-9)
 
 
@@ -125,7 +126,7 @@ def test_learners_treat_an_infeasible_step_as_blocked_and_act_over_headings_and_
     assert not k.env_step_at(a, 25.0, 36.0, 8, 0, 0.0, k.REWARD_ENERGY)[4]
     result = train_tabular(world, Reward.ENERGY, 200, 0, False, TabularConfig(grid_x=6, grid_y=6))
     assert result.policy.q.shape == (6, 6, 32)
-    path = rollout(world, result.policy, np.array([[5.0, 8.0]]))[0]
+    path = rollout(world, result.policy, np.array([[5.0, 8.0]]), world.start_time)[0]
     assert path.leg_speeds is not None and len(path.leg_speeds) == path.steps
     assert path.time == pytest.approx(float((world.vessel.step_length / path.leg_speeds).sum()))
 
@@ -163,7 +164,7 @@ def test_without_speeds_or_a_limit_q_tables_and_routes_are_as_before() -> None:
     sarsa = train_tabular(drifting, Reward.ENERGY, 300, 0, True, TabularConfig(grid_x=8, grid_y=8, time_bins=4)).policy
     assert sarsa.q.sum() == pytest.approx(-25425.547431007617, rel=1e-12)
     assert _hash(sarsa.q.reshape(-1, 16).argmax(axis=1)) == "517ad2b2e5a79719"
-    assert rollout(drifting, sarsa, np.array([[2.0, 12.0]]))[0].effort == pytest.approx(124.41622921184275, rel=1e-12)
+    assert rollout(drifting, sarsa, np.array([[2.0, 12.0]]), drifting.start_time)[0].effort == pytest.approx(124.41622921184275, rel=1e-12)
     plan = Planner(static).route(np.array([2.0, 12.0]))
     assert (plan.effort, plan.time, _hash(np.round(plan.points, 9))) == (14.0802239346411, 47.95097033918409, "86a6cebdadb7e7a0")
     timed = TimedPlanner(drifting).route(np.array([2.0, 12.0]), drifting.start_time)

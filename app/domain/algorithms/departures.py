@@ -31,8 +31,8 @@ from app.domain.algorithms.timed import TimedPlanner
 from app.domain.data_span import check_window_in_data
 from app.domain.errors import InvalidInput
 from app.domain.fields.base import FloatArray
-from app.domain.geo import field_frame, xy_to_lonlat
 from app.domain.navigation.paths import PathResult
+from app.domain.routes.route import build_route
 
 MAX_DEPARTURES = 200
 """Departures one sweep may plan: each is a full time-dependent search per start."""
@@ -200,19 +200,8 @@ def _arrives(path: PathResult, arrive_by: float | None) -> bool:
 
 
 def sweep_entry(path: PathResult, planner: TimedPlanner) -> dict[str, Any]:
-    """One (start, departure) of the answer: the route's numbers and points (lon/lat on geographic fields)."""
-    world = planner.world
-    out = path.to_dict()
-    if out.get("max_through_water_speed") is None:
-        need = world.route_need(np.asarray(path.points, dtype=np.float64), path.departure, path.leg_speeds) if path.reached else 0.0
-        out["max_through_water_speed"] = round(need, 6)
-    out.setdefault("reason", None if path.reached else "the planner found no free route")
-    frame = field_frame(world.flow)
-    if frame is not None:
-        points = np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
-        out["lonlat"] = np.round(xy_to_lonlat(frame, points), 6).tolist()
-        out["start_lonlat"] = np.round(xy_to_lonlat(frame, np.asarray([path.start], dtype=np.float64))[0], 6).tolist()
-    return out
+    """One (start, departure) of the answer: the route value's object (``Route.public``), as ``/plan`` shows it."""
+    return build_route(path, planner.world, planned=True, strategy="timed").public
 
 
 def sweep_answer(routes: Sequence[Sequence[PathResult]], request: SweepRequest, planner: TimedPlanner) -> dict[str, Any]:

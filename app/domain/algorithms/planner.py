@@ -394,6 +394,7 @@ class Planner:
         seg = seg[seg > 0]
         distance = float(seg.sum())
         speeds = leg_speeds(w, points, w.start_time)
+        legs = w.legs(points, w.start_time, speeds)
         return PathResult(
             start=(float(start[0]), float(start[1])),
             reached=True,
@@ -405,7 +406,8 @@ class Planner:
             effort_ratio=1.0,
             extra=self._extra(),
             leg_speeds=speeds,
-            max_through_water_speed=w.route_need(points, w.start_time, speeds),
+            max_through_water_speed=legs.max_need,
+            legs=legs,
         )
 
     def _extra(self) -> dict[str, object]:

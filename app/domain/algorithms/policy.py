@@ -70,7 +70,7 @@ def network_input(bounds: Bounds, positions: FloatArray, times: FloatArray | Non
 
 
 @njit(cache=True, nogil=True)
-def _greedy_tabular(w, q, nxc, nyc, bins, t0, starts, points, steps, effort, moved, reached, speeds):  # type: ignore[no-untyped-def]
+def _greedy_tabular(w, q, nxc, nyc, bins, t0, starts, points, steps, effort, moved, reached, speeds, step_effort):  # type: ignore[no-untyped-def]
     """Greedy rollouts over a flat Q-table (nt * nyc * nxc, n_actions) from departure ``t0`` s; ties go to the lowest action, like argmax."""
     params = w.params
     for n in range(starts.shape[0]):
@@ -92,6 +92,7 @@ def _greedy_tabular(w, q, nxc, nyc, bins, t0, starts, points, steps, effort, mov
             points[n, t + 1, 0] = x
             points[n, t + 1, 1] = y
             effort[n] += e
+            step_effort[n, t] = e
             moved[n] += 0 if blocked else 1
             steps[n] = t + 1
             if done:
@@ -130,21 +131,12 @@ class TabularPolicy:
         b = self.time_bin(np.zeros(len(j)) if times is None else times)
         return np.argmax(self.q[b, j, i], axis=1).astype(np.int64)
 
-    def greedy_trace(self, world: World, starts: FloatArray, departure: float | None = None) -> Trace:
+    def greedy_trace(self, world: World, starts: FloatArray, departure: float) -> Trace:
         """``rollout`` in compiled code: about a microsecond per step instead of a NumPy round trip."""
-        n = starts.shape[0]
         ny, nx = self.q.shape[-3:-1]
-        trace = Trace(
-            np.zeros((n, world.max_steps + 1, 2)),
-            np.zeros(n, dtype=np.int64),
-            np.zeros(n),
-            np.zeros(n, dtype=np.int64),
-            np.zeros(n, dtype=bool),
-            np.zeros((n, world.max_steps)),
-        )
+        trace = Trace.empty(starts.shape[0], world.max_steps)
         flat_q = np.ascontiguousarray(self.q.reshape(-1, self.q.shape[-1]))
-        t0 = world.departure_or_default(departure)
-        _greedy_tabular(world.arrays, flat_q, nx, ny, self.bins, t0, np.ascontiguousarray(starts), *trace)
+        _greedy_tabular(world.arrays, flat_q, nx, ny, self.bins, float(departure), np.ascontiguousarray(starts), *trace)
         return trace
 
     def arrays(self) -> dict[str, np.ndarray]:

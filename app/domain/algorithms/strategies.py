@@ -51,15 +51,19 @@ def scored(
     world: World, start: FloatArray, points: FloatArray, departure: float, reached: bool, speeds: FloatArray | None = None
 ) -> PathResult:
     """A route following ``points`` from ``departure``, leg i at ground ``speeds[i]`` (default: the vessel's speed),
-    its effort integrated through time."""
+    its effort integrated through time (a leg of no length, where a cut fell on a vertex, is dropped)."""
     seg = world.ground_lengths(points) if len(points) > 1 else np.zeros(0)
+    if np.any(seg == 0.0):
+        keep = np.concatenate([[True], seg > 0.0])
+        points, speeds, seg = points[keep], None if speeds is None else speeds[seg > 0.0], seg[seg > 0.0]
     distance = float(seg.sum())
     duration = distance / world.vessel.speed if speeds is None else float((seg / speeds).sum())
+    legs = world.legs(points, departure, speeds)
     return PathResult(
         start=(float(start[0]), float(start[1])),
         reached=reached,
         steps=len(points) - 1,
-        effort=world.polyline_effort(points, departure, speeds) if len(points) > 1 else 0.0,
+        effort=float(legs.effort.sum()),
         time=duration,
         distance=distance,
         points=points,
@@ -67,7 +71,8 @@ def scored(
         beyond_data_s=world.beyond_data(departure, duration),
         geographic=is_geographic(world),
         leg_speeds=speeds,
-        max_through_water_speed=world.route_need(points, departure, speeds),
+        max_through_water_speed=legs.max_need,
+        legs=legs,
     )
 
 
@@ -115,7 +120,7 @@ class StrategyPlanner:
         ``Cancelled`` once ``cancel`` is set."""
         starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
         cancel = cancel or CancelFlag()
-        t0 = self.world.departure_or_default(departure)
+        t0 = self.world.check_departure(departure)
         if arrive_by is not None and self.strategy is not Strategy.TIMED:
             raise InvalidInput("arrive_by", "needs strategy timed (the time-dependent search meets the deadline)")
         if self.strategy is Strategy.TIMED:
@@ -198,7 +203,7 @@ def reference_routes(
     On a static field without a deadline its answers are the static planner's (tests), so the static
     planner's single backward search, which serves any number of starts, stands in for it there.
     """
-    t0 = world.departure_or_default(departure)
+    t0 = world.check_departure(departure)
     if world.flow.is_static and arrive_by is None:
         return [scored_plan(world, p, t0) for p in Planner(world).routes(starts)]
     return TimedPlanner(world).routes(starts, t0, cancel, arrive_by)

@@ -431,7 +431,7 @@ class TimedPlanner:
         search would store more than ``max_labels`` labels."""
         start = np.asarray(start, dtype=np.float64)
         w = self.world
-        t0 = w.departure_or_default(departure)
+        t0 = w.check_departure(departure)
         geographic = is_geographic(w)
         s = (float(start[0]), float(start[1]))
         if w.ground_lengths(np.vstack([start, w.goal]))[0] <= w.radius:
@@ -451,6 +451,7 @@ class TimedPlanner:
         points = points[np.concatenate([[True], seg > 0])]
         speeds = None if len(w.vessel.speed_set) == 1 else np.asarray(w.vessel.speed_set)[legs[seg > 0]]
         duration = float(arrival - t0)
+        legs = w.legs(points, t0, speeds)
         return PathResult(
             start=s,
             reached=True,
@@ -466,7 +467,8 @@ class TimedPlanner:
             geographic=geographic,
             leg_speeds=speeds,
             arrive_by=arrive_by,
-            max_through_water_speed=w.route_need(points, t0, speeds),
+            max_through_water_speed=legs.max_need,
+            legs=legs,
         )
 
     def _extra(self) -> dict[str, Any]:
@@ -498,7 +500,7 @@ class TimedPlanner:
         """The earliest time (s) a route from ``start`` leaving at ``departure`` can reach the goal within the
         through-water limit (a search ordered by arrival time); None when no route exists at all."""
         start = np.asarray(start, dtype=np.float64)
-        t0 = self.world.departure_or_default(departure)
+        t0 = self.world.check_departure(departure)
         chain, _, arrival, *_ = self._search((float(start[0]), float(start[1])), t0, cancel, math.inf, True)
         return None if len(chain) == 0 else float(arrival)
 

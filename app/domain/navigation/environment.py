@@ -31,11 +31,11 @@ class StepResult:
 
 
 def step_one(
-    world: World, position: tuple[float, float], action: int, t: int, reward: Reward, departure: float | None = None, elapsed: float = 0.0
+    world: World, position: tuple[float, float], action: int, t: int, reward: Reward, departure: float, elapsed: float = 0.0
 ) -> tuple[float, ...]:
     """One vessel, one step (step index ``t`` of a voyage from ``departure`` s, ``elapsed`` s into it when the
     vessel chooses speeds): (x', y', reward, effort, blocked, reached, done)."""
-    t0 = world.departure_or_default(departure)
+    t0 = world.check_departure(departure)
     a = world.arrays
     now = k.step_start(a.params, t0, int(t), float(elapsed))
     return tuple(k.env_step_at(a, float(position[0]), float(position[1]), int(action), int(t), now, reward.kernel_code))
@@ -74,15 +74,16 @@ class VectorEnv:
             np.zeros(num_envs, dtype=np.bool_),
         )
 
-    def reset(self, positions: FloatArray | None = None, departure: float | None = None) -> FloatArray:
-        """Start every vessel at ``positions`` (n, 2) departing at ``departure`` s, or at random free starts and times."""
-        if positions is None:
-            self.reset_done(np.ones(self.num_envs, dtype=bool))
-        else:
-            self.positions[:] = positions
-            self.t[:] = 0
-            self.elapsed[:] = 0.0
-            self.t0[:] = self.world.departure_or_default(departure)
+    def reset(self) -> FloatArray:
+        """Start every vessel at a random free start and departure (training's episodes)."""
+        return self.reset_done(np.ones(self.num_envs, dtype=bool))
+
+    def place(self, positions: FloatArray, departure: float) -> FloatArray:
+        """Start every vessel at ``positions`` (n, 2) departing at ``departure`` s (a rollout's starts)."""
+        self.positions[:] = positions
+        self.t[:] = 0
+        self.elapsed[:] = 0.0
+        self.t0[:] = self.world.check_departure(departure)
         return self.positions.copy()
 
     def reset_done(self, mask: NDArray[np.bool_]) -> FloatArray:

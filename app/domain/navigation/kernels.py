@@ -495,49 +495,46 @@ def leg_seconds(w, x0, y0, x1, y1, speed):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def step_efforts(w, points, t0, speeds):  # type: ignore[no-untyped-def]
-    """Effort of each step of a trace (k, 2) leaving its first point at ``t0`` s, step i at ground ``speeds[i]``:
-    ``segment_effort_at`` for a move, ``hold_effort_at`` for a blocked step (the vessel stayed put for that
-    step's ``dt``), exactly as ``env_step_at`` charged them; the clock runs as ``point_times`` says."""
-    out = np.empty(max(points.shape[0] - 1, 0))
-    now = t0
-    for k in range(points.shape[0] - 1):
-        x0, y0, x1, y1 = points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1]
-        if x0 == x1 and y0 == y1:
-            out[k] = hold_effort_at(w, x0, y0, now, speeds[k])
-        else:
-            out[k] = segment_effort_at(w, x0, y0, x1, y1, now, speeds[k])
-        now += leg_seconds(w, x0, y0, x1, y1, speeds[k])
-    return out
-
-
-@njit(cache=True, nogil=True)
-def step_needs(w, points, t0, speeds):  # type: ignore[no-untyped-def]
-    """Through-water speed (m/s) each step of a trace needs: the largest ``||v_still||`` among its effort
-    samples; a blocked step holds against the flow (``||v_f||`` at mid-step)."""
-    out = np.empty(max(points.shape[0] - 1, 0))
-    now = t0
-    step = w.params[P_STEP]
-    for k in range(points.shape[0] - 1):
-        x0, y0, x1, y1 = points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1]
-        if x0 == x1 and y0 == y1:
-            u, v = flow_at(w, x0, y0, now + 0.5 * step / speeds[k])
-            out[k] = math.sqrt(u * u + v * v)
-        else:
-            out[k] = math.sqrt(segment_cost(w, x0, y0, x1, y1, now, speeds[k])[1])
-        now += leg_seconds(w, x0, y0, x1, y1, speeds[k])
-    return out
-
-
-@njit(cache=True, nogil=True)
 def point_times(w, points, t0, speeds):  # type: ignore[no-untyped-def]
-    """Field time (s) at each point of a trace (k, 2) leaving its first point at ``t0`` s, leg i at ground ``speeds[i]``."""
+    """Field time (s) at each point of a polyline (k, 2) leaving its first point at ``t0`` s, leg i at ground
+    ``speeds[i]`` (``leg_seconds``): the clock of a planned route, which has no clock of its own until it is flown."""
     out = np.empty(points.shape[0])
     now = t0
     for k in range(points.shape[0]):
         out[k] = now
         if k + 1 < points.shape[0]:
             now += leg_seconds(w, points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1], speeds[k])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def step_efforts(w, points, times, speeds):  # type: ignore[no-untyped-def]
+    """Effort of each step of a route (k, 2) whose point i is reached at field time ``times[i]`` s, step i at
+    ground ``speeds[i]``: ``segment_effort_at`` for a move, ``hold_effort_at`` for a blocked step (the vessel
+    stayed put for that step's ``dt``), exactly as ``env_step_at`` charges them."""
+    out = np.empty(max(points.shape[0] - 1, 0))
+    for k in range(points.shape[0] - 1):
+        x0, y0, x1, y1 = points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1]
+        if x0 == x1 and y0 == y1:
+            out[k] = hold_effort_at(w, x0, y0, times[k], speeds[k])
+        else:
+            out[k] = segment_effort_at(w, x0, y0, x1, y1, times[k], speeds[k])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def step_needs(w, points, times, speeds):  # type: ignore[no-untyped-def]
+    """Through-water speed (m/s) each step of a route (k, 2) on the clock ``times`` (k,) s needs: the largest
+    ``||v_still||`` among its effort samples; a blocked step holds against the flow (``||v_f||`` at mid-step)."""
+    out = np.empty(max(points.shape[0] - 1, 0))
+    step = w.params[P_STEP]
+    for k in range(points.shape[0] - 1):
+        x0, y0, x1, y1 = points[k, 0], points[k, 1], points[k + 1, 0], points[k + 1, 1]
+        if x0 == x1 and y0 == y1:
+            u, v = flow_at(w, x0, y0, times[k] + 0.5 * step / speeds[k])
+            out[k] = math.sqrt(u * u + v * v)
+        else:
+            out[k] = math.sqrt(segment_cost(w, x0, y0, x1, y1, times[k], speeds[k])[1])
     return out
 
 

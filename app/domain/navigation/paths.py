@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from app.domain.fields.base import FloatArray, is_geographic_flow
 from app.domain.navigation.environment import VectorEnv
 from app.domain.navigation.rewards import Reward
-from app.domain.navigation.world import World
+from app.domain.navigation.world import Legs, World
 
 
 class Policy(Protocol):
@@ -43,7 +43,8 @@ def first_return(points: FloatArray, tolerance: float) -> tuple[int, int] | None
 
 class Trace(NamedTuple):
     """Raw rollout of n vessels: ``points`` (n, max_steps + 1, 2) m, valid up to ``steps`` + 1; ``speeds``
-    (n, max_steps) the ground speed of each step's action (m/s)."""
+    (n, max_steps) the ground speed of each step's action (m/s); ``step_effort`` (n, max_steps) what the
+    environment charged each step (they sum to ``effort``)."""
 
     points: FloatArray
     steps: NDArray[np.int64]
@@ -51,6 +52,20 @@ class Trace(NamedTuple):
     moved: NDArray[np.int64]
     reached: NDArray[np.bool_]
     speeds: FloatArray
+    step_effort: FloatArray
+
+    @classmethod
+    def empty(cls, n: int, max_steps: int) -> Trace:
+        """Zeroed arrays for n vessels, for a compiled rollout to fill."""
+        return cls(
+            np.zeros((n, max_steps + 1, 2)),
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n),
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=bool),
+            np.zeros((n, max_steps)),
+            np.zeros((n, max_steps)),
+        )
 
 
 def format_time(seconds: float, geographic: bool) -> str | float:
@@ -84,7 +99,14 @@ class PathResult:
     leg_speeds: FloatArray | None = None
     arrive_by: float | None = None
     max_through_water_speed: float | None = None
-    """The largest through-water speed (m/s) any step of the route needs (``World.route_need``)."""
+    """The largest through-water speed (m/s) any step of the route needs (``legs.max_need``)."""
+    legs: Legs | None = field(default=None, repr=False)
+    """Each step's effort and need, and the clock, as the rollout or planner that made the route had them
+    (what the route value shows; nothing computes them again). A route of one point needs none."""
+
+    def __post_init__(self) -> None:
+        if self.legs is None and np.asarray(self.points).reshape(-1, 2).shape[0] <= 1:
+            self.legs = Legs(np.zeros(0), np.zeros(1), np.zeros(0))
 
     @property
     def arrival(self) -> float:
@@ -114,17 +136,18 @@ class PathResult:
         return out
 
 
-def stepwise_trace(world: World, policy: Policy, starts: FloatArray, departure: float | None = None) -> Trace:
+def stepwise_trace(world: World, policy: Policy, starts: FloatArray, departure: float) -> Trace:
     """Roll out any policy by batched environment steps (one ``act`` call per step)."""
     n = starts.shape[0]
     env = VectorEnv(world, n, Reward.ENERGY)
-    env.reset(starts, departure)
+    env.place(starts, departure)
     trace = [starts.copy()]
     effort = np.zeros(n)
     moved = np.zeros(n, dtype=np.int64)
     steps = np.zeros(n, dtype=np.int64)
     reached = np.zeros(n, dtype=bool)
     speeds = np.zeros((n, world.max_steps))
+    step_effort = np.zeros((n, world.max_steps))
     active = np.ones(n, dtype=bool)
     action_speed = world.actions.speed
     for t in range(world.max_steps):
@@ -134,7 +157,8 @@ def stepwise_trace(world: World, policy: Policy, starts: FloatArray, departure: 
         res = env.step(actions)
         # Vessels already finished stay where they were and accrue nothing.
         env.positions[~active] = before[~active]
-        effort += np.where(active, res.efforts, 0.0)
+        step_effort[:, t] = np.where(active, res.efforts, 0.0)
+        effort += step_effort[:, t]
         moved += active & ~res.blocked
         steps += active
         reached |= active & res.reached
@@ -142,20 +166,21 @@ def stepwise_trace(world: World, policy: Policy, starts: FloatArray, departure: 
         active &= ~res.done
         if not active.any():
             break
-    return Trace(np.stack(trace, axis=1), steps, effort, moved, reached, speeds)
+    return Trace(np.stack(trace, axis=1), steps, effort, moved, reached, speeds, step_effort)
 
 
 def is_geographic(world: World) -> bool:
     return is_geographic_flow(world.flow)
 
 
-def rollout(world: World, policy: Policy, starts: FloatArray, departure: float | None = None) -> list[PathResult]:
-    """Follow ``policy`` greedily from each start (n, 2), departing at ``departure`` s, until the goal or ``max_steps``."""
+def rollout(world: World, policy: Policy, starts: FloatArray, departure: float) -> list[PathResult]:
+    """Follow ``policy`` greedily from each start (n, 2), departing at ``departure`` s, until the goal or ``max_steps``.
+    Each route's legs are the rollout's own: the effort the environment charged, the clock it ran on."""
     starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
-    t0 = world.departure_or_default(departure)
+    t0 = world.check_departure(departure)
     compiled = getattr(policy, "greedy_trace", None)
     trace = compiled(world, starts, t0) if compiled is not None else stepwise_trace(world, policy, starts, t0)
-    points, steps, effort, moved, reached, speeds = trace
+    points, steps, effort, moved, reached, speeds, step_effort = trace
     geographic = is_geographic(world)
     chooses = len(world.vessel.speed_set) > 1
     position_only = bool(getattr(policy, "position_only", False))
@@ -167,30 +192,36 @@ def rollout(world: World, policy: Policy, starts: FloatArray, departure: float |
         if loop is not None:  # the route can only go round that loop again: end it at the return
             k, j = loop
             steps[i] = k
-            effort[i] = world.step_efforts(points[i, : k + 1], t0, speeds[i, :k] if chooses else None).sum()
+            effort[i] = step_effort[i, :k].sum()
             moved[i] = int(np.count_nonzero(np.any(points[i, 1 : k + 1] != points[i, :k], axis=1)))
             reason = (
                 f"cycle: at step {k} the route is back where it was at step {j}; the policy acts on the position alone, "
                 f"so it would go round this loop until max_steps ({world.max_steps})"
             )
-        legs = speeds[i, : steps[i]] if chooses else None
+        n = int(steps[i])
+        route = points[i, : n + 1]
+        # A step takes its dt (its step length over its speed), blocked or not: the environment's clock.
+        seconds = world.vessel.step_length / speeds[i, :n]
+        clock = np.concatenate([[0.0], np.cumsum(seconds)])
+        legs = Legs(step_effort[i, :n].copy(), clock, world.step_needs(route, t0 + clock, speeds[i, :n]))
         # One speed: steps x dt, as before speeds existed; several: each step's own duration.
-        duration = float(steps[i] * world.vessel.dt) if legs is None else float((world.vessel.step_length / legs).sum())
+        duration = float(n * world.vessel.dt) if not chooses else float(seconds.sum())
         out.append(
             PathResult(
                 start=(float(starts[i, 0]), float(starts[i, 1])),
                 reached=bool(reached[i]),
-                steps=int(steps[i]),
+                steps=n,
                 effort=float(effort[i]),
                 time=duration,
                 distance=float(moved[i] * world.vessel.step_length),
-                points=points[i, : steps[i] + 1],
+                points=route,
                 departure=t0,
                 beyond_data_s=world.beyond_data(t0, duration),
                 geographic=geographic,
-                leg_speeds=None if legs is None else legs.copy(),
-                max_through_water_speed=world.route_need(points[i, : steps[i] + 1], t0, legs),
+                leg_speeds=speeds[i, :n].copy() if chooses else None,
+                max_through_water_speed=legs.max_need,
                 extra={} if reason is None else {"reason": reason},
+                legs=legs,
             )
         )
     return out

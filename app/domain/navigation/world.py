@@ -34,6 +34,23 @@ class WorldArrays(NamedTuple):
     dirs: FloatArray
 
 
+class Legs(NamedTuple):
+    """What each step of a route costs and when it runs, made once by whatever made the route (the
+    rollout from its own steps, a planner from its polyline) and handed to the route value."""
+
+    effort: FloatArray
+    """m^2/s of each step (k - 1,)."""
+    time: FloatArray
+    """s after departure at each point (k,): the clock ``effort`` ran on."""
+    need: FloatArray
+    """Through-water speed (m/s) each step (k - 1,) needs."""
+
+    @property
+    def max_need(self) -> float:
+        """The largest through-water speed (m/s) any step needs (0 for a route of no steps)."""
+        return float(self.need.max()) if self.need.size else 0.0
+
+
 def obstacle_cell(bounds: Bounds, vessel: Vessel, flow: FlowField) -> float:
     """Raster cell: a tenth of a step, and no coarser than a gridded field's spacing."""
     cell = vessel.step_length / 10.0
@@ -87,10 +104,10 @@ class World:
         """The field's first time (s): the default departure."""
         return start_time(self.flow)
 
-    def departure_or_default(self, departure: float | None) -> float:
-        """``departure`` s, or the field's first time; rejects non-finite values."""
-        if departure is None:
-            return self.start_time
+    @staticmethod
+    def check_departure(departure: float) -> float:
+        """A departure s as the domain takes it: a number, resolved at the edge (a request's, a scenario's,
+        the CLI's, or the field's first time, ``start_time``), and finite."""
         if not math.isfinite(departure):
             raise InvalidInput("departure", "must be a finite time")
         return float(departure)
@@ -226,35 +243,25 @@ class World:
             raise ValueError(f"{out.shape[0]} leg speeds for {n} legs")
         return out
 
-    def polyline_effort(self, points: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> float:
+    def polyline_effort(self, points: FloatArray, departure: float, speeds: FloatArray | None = None) -> float:
         """Effort of following ``points`` (k, 2) m from ``departure`` s, leg i at ``speeds[i]`` (default the vessel's
         speed): the SPEC 1 integral through time."""
-        t0 = self.departure_or_default(departure)
         p = np.ascontiguousarray(points, dtype=np.float64)
-        return float(k.polyline_effort(self.arrays, p, t0, self.leg_speeds(p, speeds)))
+        return float(k.polyline_effort(self.arrays, p, float(departure), self.leg_speeds(p, speeds)))
 
-    def step_efforts(self, trace: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> FloatArray:
-        """Effort of each step (k - 1,) of a route's points (k, 2) m leaving at ``departure`` s; they sum to the route's effort."""
-        t0 = self.departure_or_default(departure)
-        p = np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2)
-        return np.asarray(k.step_efforts(self.arrays, p, t0, self.leg_speeds(p, speeds)))
+    def legs(self, points: FloatArray, departure: float, speeds: FloatArray | None = None) -> Legs:
+        """A planned polyline's ``Legs`` (k, 2) m leaving at ``departure`` s, leg i at ``speeds[i]`` (default the
+        vessel's speed): each leg takes its ground length over its speed. Made once, by the planner that drew it."""
+        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        v = self.leg_speeds(p, speeds)
+        times = np.asarray(k.point_times(self.arrays, p, float(departure), v))
+        return Legs(np.asarray(k.step_efforts(self.arrays, p, times, v)), times - departure, self.step_needs(p, times, v))
 
-    def step_needs(self, trace: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> FloatArray:
-        """Through-water speed (k - 1,) m/s each step of a route's points (k, 2) needs: its largest ``||v_still||``."""
-        t0 = self.departure_or_default(departure)
-        p = np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2)
-        return np.asarray(k.step_needs(self.arrays, p, t0, self.leg_speeds(p, speeds)))
-
-    def route_need(self, trace: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> float:
-        """The largest through-water speed (m/s) any step of a route needs (0 for a route of no steps)."""
-        needs = self.step_needs(trace, departure, speeds)
-        return float(needs.max()) if needs.size else 0.0
-
-    def point_times(self, trace: FloatArray, departure: float | None = None, speeds: FloatArray | None = None) -> FloatArray:
-        """Field time (s) at each of a route's points (k, 2) m leaving at ``departure`` s: the clock ``step_efforts`` runs on."""
-        t0 = self.departure_or_default(departure)
-        p = np.ascontiguousarray(trace, dtype=np.float64).reshape(-1, 2)
-        return np.asarray(k.point_times(self.arrays, p, t0, self.leg_speeds(p, speeds)))
+    def step_needs(self, points: FloatArray, times: FloatArray, speeds: FloatArray) -> FloatArray:
+        """Through-water speed (k - 1,) m/s each step of a route (k, 2) m needs, its points reached at field
+        ``times`` (k,) s (the route's own clock) and step i at ground ``speeds[i]``."""
+        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        return np.asarray(k.step_needs(self.arrays, p, np.ascontiguousarray(times, dtype=np.float64), np.ascontiguousarray(speeds, dtype=np.float64)))
 
     def segment_blocked(self, a_xy: FloatArray, b_xy: FloatArray) -> bool:
         """Dense collision test of one segment (spacing no coarser than the raster)."""

@@ -1,8 +1,8 @@
 """One route, as every answer shows it: totals, points and lon/lat, per-step effort, the clock at each
 point, why it stopped, the lattice and strategy it was planned with.
 
-``build_route`` is the one place these are derived from a ``PathResult`` (the rollout's or the
-planner's), with the world the route was made in; ``Route.public`` is the one JSON object of a
+``build_route`` is the one place these are put together from a ``PathResult`` (the rollout's or the
+planner's, with the ``Legs`` its maker computed: nothing integrates them again), with the world the route was made in; ``Route.public`` is the one JSON object of a
 route (``PathPublic``): the API's ``/plan``, ``/paths`` and ``/evaluations``, and the CLI's
 ``--format json``, print it, and GeoJSON, GPX and RTZ read the same value. A key every route answer
 gains goes into ``public`` (or, for a total, ``PathResult.to_dict``, which ``public`` starts from).
@@ -134,12 +134,15 @@ def build_route(path: PathResult, world: World, planned: bool = False, strategy:
     if frame is not None:
         lonlat = xy_to_lonlat(frame, points) if len(points) else np.zeros((0, 2))
         start_lonlat = xy_to_lonlat(frame, np.asarray([path.start], dtype=np.float64))[0]
-    if path.max_through_water_speed is None:  # the route's need (m/s), for routes made without it (a start at the goal)
-        path.max_through_water_speed = world.route_need(points, path.departure, path.leg_speeds)
+    legs = path.legs
+    if legs is None or len(legs.time) != len(points):
+        raise ValueError("a route's maker hands over its legs (the effort and clock of every step it made)")
+    if path.max_through_water_speed is None:  # a route of no steps (a start at the goal) needs nothing
+        path.max_through_water_speed = legs.max_need
     return Route(
         path=path,
-        step_effort=np.asarray(world.step_efforts(points, path.departure, path.leg_speeds), dtype=np.float64),
-        point_time=np.asarray(world.point_times(points, path.departure, path.leg_speeds), dtype=np.float64) - path.departure,
+        step_effort=legs.effort,
+        point_time=legs.time,
         distance_to_goal=to_goal,
         reason=reason,
         lonlat=lonlat,
