@@ -38,7 +38,7 @@ def native_effort_rows(speeds: tuple[float, ...] = (0.5, 2.0), starts: list[list
             with contextlib.redirect_stdout(out):
                 if cli(["plan", str(path), "--strategy", "timed", "--json"]) != 0:
                     raise RuntimeError(f"flowroute plan failed at {speed} m/s")
-            for route in json.loads(out.getvalue()):
+            for route in json.loads(out.getvalue())["paths"]:
                 native, _ = native_effort(route, speed) if route["reached"] else (float("nan"), 0.0)
                 rows.append(
                     {

@@ -7,7 +7,6 @@ JSON ``{"paths": [...]}``. GPX or RTZ on a metric field, and RTZ of several rout
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Annotated, Any, Literal
 
@@ -19,7 +18,6 @@ from pydantic import BaseModel
 from app.domain.errors import InvalidInput
 from app.domain.export import MEDIA_TYPES, RouteFormat, render_routes
 from app.domain.routes import Route
-from app.schemas.paths import UNITS
 
 FormatQuery = Annotated[
     Literal["json", "geojson", "gpx", "rtz"] | None,
@@ -107,11 +105,8 @@ def route_document(
     """
     paths = [r.public for r in routes]
     require_finite(paths)
-    if fmt is RouteFormat.JSON:
-        answer = {"units": UNITS, **(echo or {}), "paths": paths, **({} if provenance is None else {"provenance": provenance})}
-        return Response(json.dumps(answer, allow_nan=False), media_type="application/json")
     try:
-        content, media_type = render_routes(routes, fmt, algorithm, provenance=provenance)
+        content, media_type = render_routes(routes, fmt, algorithm, provenance=provenance, echo=echo)
     except InvalidInput as exc:
         raise RequestValidationError([{"loc": ("query", "format"), "msg": exc.reason, "type": "invalid_input"}]) from None
     return Response(content, media_type=media_type)

@@ -248,15 +248,16 @@ def _emit(
     strategy: str | None = None,
     about: dict[str, Any] | None = None,
 ) -> None:
-    """A table for people, or a ``--format`` document of the route values (the API's route objects; GeoJSON, GPX and
-    RTZ with ``about``, the answer's provenance)."""
+    """A table for people, or a ``--format`` document of the route values: the API's answer (JSON: ``units``,
+    ``strategy``, ``paths``, ``provenance``), GeoJSON, GPX or RTZ, each with ``about``, the answer's provenance.
+    ``strategy``: the planner that made the routes, or for a policy's the reference of ``effort_ratio``."""
     from app.domain.export import render_routes
     from app.domain.routes import build_route
 
     if fmt is not None:
-        planned = strategy is not None
-        routes = [build_route(p, scenario.world, planned, p.extra.pop("strategy", strategy)) for p in paths]  # plan_all's: each its own
-        content = render_routes(routes, fmt, algorithm, provenance=about)[0]
+        planned = algorithm == "planner"
+        routes = [build_route(p, scenario.world, planned, p.extra.pop("strategy", strategy) if planned else None) for p in paths]
+        content = render_routes(routes, fmt, algorithm, provenance=about, echo={"strategy": strategy})[0]
         sys.stdout.write(content if content.endswith("\n") else content + "\n")  # the API's document, byte for byte
         return
     print(f"{'start':>16} {'reached':>7} {'steps':>5} {'effort':>9} {'time s':>8} {'dist m':>8} {'ratio':>6}")
@@ -328,7 +329,7 @@ def cmd_route(args: argparse.Namespace) -> int:
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
     paths = _routes(scenario, policy, _starts(scenario, args), departure=_departure(scenario, args.departure))
-    _emit(paths, args.format, scenario, policy.meta.get("algorithm"), about=_provenance(args, scenario))
+    _emit(paths, args.format, scenario, policy.meta.get("algorithm"), "timed", _provenance(args, scenario))  # effort_ratio's reference
     return 0
 
 
@@ -343,7 +344,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if arrive_by is not None:
             raise InvalidInput("arrive_by", "needs strategy timed (the time-dependent search meets the deadline)")
         every = plan_all(scenario.world, _starts(scenario, args), _departure(scenario, args.departure))
-        _emit([p for paths in every.values() for p in paths], args.format, scenario, "planner", ALL)
+        _emit([p for paths in every.values() for p in paths], args.format, scenario, "planner", ALL, _provenance(args, scenario))
         return 0
     strategy = Strategy.parse(args.strategy)
     paths = plan_routes(scenario.world, _starts(scenario, args), strategy, _departure(scenario, args.departure), arrive_by=arrive_by)
@@ -359,7 +360,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     policy = load_policy(args.policy)
     _check_policy(policy, scenario)
     paths = _routes(scenario, policy, _starts(scenario, args), departure=_departure(scenario, args.departure))
-    _emit(paths, args.format, scenario, policy.meta.get("algorithm"), about=_provenance(args, scenario))
+    _emit(paths, args.format, scenario, policy.meta.get("algorithm"), "timed", _provenance(args, scenario))  # effort_ratio's reference
     return 0
 
 

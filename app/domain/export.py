@@ -21,6 +21,7 @@ import numpy as np
 from app.domain.errors import Choice, InvalidInput
 from app.domain.fields.base import FloatArray
 from app.domain.routes import Route
+from app.domain.routes.route import UNITS
 
 GPX_NS = "http://www.topografix.com/GPX/1/1"
 RTZ_NS = "http://www.cirm.org/RTZ/1/2"
@@ -245,16 +246,19 @@ def render_routes(
     algorithm: str | None = None,
     geographic: bool | None = None,
     provenance: dict[str, Any] | None = None,
+    echo: dict[str, Any] | None = None,
 ) -> tuple[str, str]:
     """The routes as a ``fmt`` document: ``(content, media_type)``, for the CLI and the API.
 
-    ``json`` is the list of the routes' JSON objects (the API's ``paths``); ``geojson`` and ``gpx`` as above.
-    ``geographic`` forces lon/lat (True) or meters (False); None decides from the routes. GeoJSON, GPX and
-    RTZ carry ``provenance`` when given (the JSON list is the routes alone: the answer's envelope carries it).
+    ``json`` is the route answer: ``units``, the request's ``echo`` keys (its ``strategy``), ``paths`` (the
+    routes' JSON objects) and ``provenance``; ``geojson``, ``gpx`` and ``rtz`` as above, with ``provenance``
+    when given. ``geographic`` forces lon/lat (True) or meters (False); None decides from the routes.
+    No document carries a bare ``Infinity`` or ``NaN`` (``ValueError``).
     """
     kind = fmt if isinstance(fmt, RouteFormat) else RouteFormat.parse(fmt)
     if kind is RouteFormat.JSON:
-        content = json.dumps([r.public for r in routes])
+        answer = {"units": UNITS, **(echo or {}), "paths": [r.public for r in routes]}
+        content = json.dumps(answer if provenance is None else {**answer, "provenance": provenance}, allow_nan=False)
     elif kind is RouteFormat.GEOJSON:
         content = json.dumps(to_geojson(routes, algorithm, geographic, provenance))
     else:

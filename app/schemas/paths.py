@@ -11,34 +11,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
+from app.domain.routes.route import UNITS as UNITS  # what every route number is measured in (the route value's)
 from app.schemas.common import FiniteFloat, Integer, LonLat, Point, Strict
 
 DEPARTURE_DOC = "ISO-8601 time on a geographic field, seconds on a metric one; default: the field's first time."
-EFFORT_UNIT = "m^2/s"
-UNITS: dict[str, str] = {
-    "effort": f"{EFFORT_UNIT}: kappa * integral of ||v_still||^beta dt with kappa = 1, beta = 2 "
-    "(the time integral of the squared through-water speed)",
-    "step_effort": EFFORT_UNIT,
-    "effort_ratio": "1 (effort / the planner's effort from the same start)",
-    "time": "s",
-    "departure": "ISO-8601 (geographic fields) or s (metric fields)",
-    "arrival": "ISO-8601 (geographic fields) or s (metric fields)",
-    "beyond_data_s": "s",
-    "max_through_water_speed": "m/s",
-    "leg_speed": "m/s",
-    "arrive_by": "ISO-8601 (geographic fields) or s (metric fields)",
-    "data_start": "ISO-8601 (geographic fields) or s (metric fields)",
-    "data_end": "ISO-8601 (geographic fields) or s (metric fields)",
-    "duration": "ISO-8601 duration",
-    "distance": "m",
-    "distance_km": "km",
-    "distance_to_goal": "m",
-    "distance_to_goal_km": "km",
-    "points": "m (local frame, x east, y north)",
-    "point_time": "s after departure",
-    "lonlat": "degrees (lon, lat; WGS 84)",
-}
-"""What every number of a route answer is measured in; sent with each answer."""
 STRATEGY_DOC = (
     "The planner whose route from the same start effort_ratio is measured against: timed (the time-dependent optimum, "
     "default), static (planned on the departure's snapshot) or replan (re-planned daily on the snapshot then)."

@@ -14,8 +14,8 @@ from sqlalchemy.orm import Session
 from app.domain.algorithms.training import Algorithm
 from app.domain.errors import InvalidInput
 from app.domain.experiments import mean_ci95, seed_statistics
+from app.domain.routes.route import EFFORT_UNIT
 from app.schemas.jobs import BatchCreate
-from app.schemas.paths import EFFORT_UNIT
 from app.services.cache import BuildOnceLRU
 from app.services.errors import NotFound
 from app.services.jobs import check_training, inline_field, job_public, job_returns, learner_hyperparameters, new_job

@@ -90,7 +90,11 @@ def test_cli_and_api_give_equal_routes(
     else:
         assert main([*cli, "--json"]) == 0
         output = capsys.readouterr().out
-    (printed,) = json.loads(output)
+    whole, served_whole = json.loads(output), answer.json()  # the CLI's answer is the API's: units, strategy, paths, provenance
+    assert list(whole) == list(served_whole) == ["units", "strategy", "paths", "provenance"]
+    assert whole["units"] == served_whole["units"] and whole["strategy"] == served_whole["strategy"] == strategy
+    assert whole["provenance"]["data_span"] == served_whole["provenance"]["data_span"]
+    (printed,) = whole["paths"]
     assert printed.keys() == served.keys()
     assert printed == served
     # The route's own clock, checked independently: each point's time is the previous one's plus the leg's

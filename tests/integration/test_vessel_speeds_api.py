@@ -77,11 +77,11 @@ def test_cli_plan_arrive_by_and_the_limit(tmp_path: Path) -> None:
 
     slow = plan()
     assert slow.returncode == 0, slow.stderr
-    free = json.loads(slow.stdout)[0]
+    free = json.loads(slow.stdout)["paths"][0]
     assert free["max_through_water_speed"] <= 0.5
     run = plan("--arrive-by", str(0.9 * free["time"]))
     assert run.returncode == 0, run.stderr
-    route = json.loads(run.stdout)[0]
+    route = json.loads(run.stdout)["paths"][0]
     assert route["reached"] and route["arrival"] <= 0.9 * free["time"] + 1e-6 and route["arrive_by"] == pytest.approx(0.9 * free["time"])
     bad = plan("--arrive-by", "soon")
     assert bad.returncode == 2 and "arrive_by" in bad.stderr

@@ -36,7 +36,7 @@ def qpolicy(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_route_json(qpolicy: Path) -> None:
     run = flowroute("route", str(qpolicy), "--scenario", EXP2, "--json")
     assert run.returncode == 0, run.stderr
-    routes = json.loads(run.stdout)
+    routes = json.loads(run.stdout)["paths"]
     assert [r["start"] for r in routes] == [[10, 20], [12, 80], [20, 85], [80, 10]]
     for r in routes:
         assert set(r) >= {"start", "reached", "steps", "effort", "time", "distance", "points", "effort_ratio"}
@@ -48,13 +48,13 @@ def test_route_json(qpolicy: Path) -> None:
 def test_route_from_given_starts(qpolicy: Path) -> None:
     run = flowroute("route", str(qpolicy), "--scenario", EXP2, "--start", "50,20", "--start", "100,30", "--json")
     assert run.returncode == 0, run.stderr
-    assert [r["start"] for r in json.loads(run.stdout)] == [[50, 20], [100, 30]]
+    assert [r["start"] for r in json.loads(run.stdout)["paths"]] == [[50, 20], [100, 30]]
 
 
 def test_plan_json() -> None:
     run = flowroute("plan", EXP1, "--start", "10,20", "--json")
     assert run.returncode == 0, run.stderr
-    (route,) = json.loads(run.stdout)
+    (route,) = json.loads(run.stdout)["paths"]
     assert route["reached"] and route["effort_ratio"] == 1
     assert 48 < route["effort"] < 54  # calibration: 52.9 to the goal point, a bit less to the goal disc
     # The lattice it searched: a sixth of the 3 m step on the paper's 120 x 100 m box.
@@ -64,7 +64,7 @@ def test_plan_json() -> None:
 def test_evaluate_on_perturbed_field(qpolicy: Path) -> None:
     run = flowroute("evaluate", str(qpolicy), "--scenario", EXP2, "--move-vortex", "4", "--percent", "30", "--json")
     assert run.returncode == 0, run.stderr
-    assert len(json.loads(run.stdout)) == 4
+    assert len(json.loads(run.stdout)["paths"]) == 4
 
 
 def test_experiment_prints_the_tables() -> None:

@@ -40,7 +40,7 @@ def test_plan_refuses_a_departure_outside_the_data_and_says_the_span(tmp_path: P
     assert line.startswith("flowroute: error: departure:") and "after" in line and FIRST in line and LAST in line, line
     ok = flowroute("plan", scenario, "--departure", "2024-03-01T11:00:00Z", "--json")
     assert ok.returncode == 0, ok.stderr
-    (route,) = json.loads(ok.stdout)
+    (route,) = json.loads(ok.stdout)["paths"]
     assert route["data_start"] == FIRST and route["data_end"] == LAST and route["departure"] == "2024-03-01T11:00:00Z"
 
 

@@ -46,7 +46,7 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_lonlat_start_and_goal_land_where_given(scenario: Path) -> None:
     run = flowroute("plan", str(scenario), "--start=-45.2,-27.35", "--goal=-44.8,-27.15", "--json")
     assert run.returncode == 0, run.stderr
-    (route,) = json.loads(run.stdout)
+    (route,) = json.loads(run.stdout)["paths"]
     assert route["reached"] and route["lonlat"][0] == pytest.approx([-45.2, -27.35], abs=1e-6)
     assert route["start_lonlat"] == pytest.approx([-45.2, -27.35], abs=1e-6)
     # The frame: WGS 84 Mercator true at the box centre, origin there (independently, with PROJ).

@@ -12,7 +12,7 @@ from tests.unit.test_cli_departures import effort_and_need, flowroute, scenario 
 def test_plan_all_answers_the_three_strategies(scenario: str) -> None:  # noqa: F811
     run = flowroute("plan", scenario, "--start-xy", "5,30", "--strategy", "all", "--departure", "10", "--json")
     assert run.returncode == 0, run.stderr
-    routes = json.loads(run.stdout)
+    routes = json.loads(run.stdout)["paths"]
     assert [r["strategy"] for r in routes] == ["static", "replan", "timed"]
     timed = routes[2]
     for r in routes:

@@ -22,8 +22,8 @@ def test_plan_strategies_and_departure() -> None:
     runs = {s: flowroute("plan", DRIFTING, "--start", "80,10", "--strategy", s, "--departure", "5", "--json") for s in ("timed", "static")}
     for run in runs.values():
         assert run.returncode == 0, run.stderr
-    (timed,) = json.loads(runs["timed"].stdout)
-    (static,) = json.loads(runs["static"].stdout)
+    (timed,) = json.loads(runs["timed"].stdout)["paths"]
+    (static,) = json.loads(runs["static"].stdout)["paths"]
     assert timed["effort_ratio"] == 1 and timed["departure"] == 5 and timed["arrival"] == pytest.approx(5 + timed["time"], abs=1e-5)
     assert timed["beyond_data_s"] == 0  # an analytic field has no last time
     assert static["effort_ratio"] >= 1 - 1e-6 and static["effort"] >= timed["effort"] - 1e-6

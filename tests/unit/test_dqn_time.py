@@ -182,6 +182,6 @@ def test_cli_trains_dqn_in_a_window_and_routes_at_a_departure(tmp_path: Path) ->
     assert policy.time_input is not None and policy.time_input[0] == 0.0
     routed = flowroute("route", str(policy_file), "--scenario", str(DRIFTING), "--start", "10,20", "--departure", "45", "--json")
     assert routed.returncode == 0, routed.stderr
-    assert json.loads(routed.stdout)[0]["departure"] == 45
+    assert json.loads(routed.stdout)["paths"][0]["departure"] == 45
     bad = flowroute(*args, "--departure-window", "60,0", "--out", str(policy_file))
     assert bad.returncode == 2 and "departure_window" in bad.stderr

@@ -143,10 +143,15 @@ def test_gpx_and_forced_lonlat_need_geographic_routes() -> None:
     np.testing.assert_allclose(doc["features"][0]["geometry"]["coordinates"], GEOGRAPHIC[0].points)
 
 
-def test_json_is_the_path_dicts() -> None:
-    content, media_type = render_routes(METRIC, "json")
+def test_json_is_the_route_answer() -> None:
+    about = {"field_id": "f", "flowroute_version": "x"}
+    content, media_type = render_routes(METRIC, "json", provenance=about, echo={"strategy": "timed"})
     assert media_type == MEDIA_TYPES[RouteFormat.JSON] == "application/json"
-    assert json.loads(content) == [json.loads(json.dumps(p.public)) for p in METRIC]
+    answer = json.loads(content)
+    assert list(answer) == ["units", "strategy", "paths", "provenance"]
+    assert answer["paths"] == [json.loads(json.dumps(p.public)) for p in METRIC]
+    assert answer["strategy"] == "timed" and answer["provenance"] == about
+    assert {"effort", "step_effort", "point_time", "time", "points"} <= set(answer["units"])
 
 
 SCENARIO = {
@@ -163,7 +168,7 @@ def test_cli_plan_formats(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     scenario = tmp_path / "s.json"
     scenario.write_text(json.dumps(SCENARIO))
     assert main(["plan", str(scenario), "--json"]) == 0
-    as_json = json.loads(capsys.readouterr().out)
+    as_json = json.loads(capsys.readouterr().out)["paths"]
     assert main(["plan", str(scenario), "--format", "geojson"]) == 0
     doc = json.loads(capsys.readouterr().out)
     jsonschema.validate(doc, RFC7946_LINESTRINGS)

@@ -79,7 +79,7 @@ def timed_route(tmp_path: Path, speed: float, capsys: pytest.CaptureFixture[str]
     path.write_text(json.dumps(scenario(speed, [START])))
     capsys.readouterr()
     assert main(["plan", str(path), "--strategy", "timed", "--json"]) == 0
-    (route,) = json.loads(capsys.readouterr().out)
+    (route,) = json.loads(capsys.readouterr().out)["paths"]
     assert route["reached"]
     return dict(route)
 

@@ -122,7 +122,7 @@ def test_cli_trains_and_routes_with_pqn(tmp_path: Path) -> None:
     assert "ep/s" in run.stderr and "eta" in run.stderr  # the bar shows the measured rate and ETA
     run = subprocess.run([*cli, "route", str(out), "--scenario", exp1, "--json"], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
-    routes = json.loads(run.stdout)
+    routes = json.loads(run.stdout)["paths"]
     assert [r["start"] for r in routes] == [[10, 20], [12, 80], [20, 85], [80, 10]]
     assert all(len(r["points"]) == r["steps"] + 1 for r in routes)
 

@@ -24,6 +24,32 @@ from app.domain.navigation.paths import PathResult
 from app.domain.navigation.world import World
 from app.domain.routes.thin import Thinned, thin_route
 
+EFFORT_UNIT = "m^2/s"
+UNITS: dict[str, str] = {
+    "effort": f"{EFFORT_UNIT}: kappa * integral of ||v_still||^beta dt with kappa = 1, beta = 2 "
+    "(the time integral of the squared through-water speed)",
+    "step_effort": EFFORT_UNIT,
+    "effort_ratio": "1 (effort / the planner's effort from the same start)",
+    "time": "s",
+    "departure": "ISO-8601 (geographic fields) or s (metric fields)",
+    "arrival": "ISO-8601 (geographic fields) or s (metric fields)",
+    "beyond_data_s": "s",
+    "max_through_water_speed": "m/s",
+    "leg_speed": "m/s",
+    "arrive_by": "ISO-8601 (geographic fields) or s (metric fields)",
+    "data_start": "ISO-8601 (geographic fields) or s (metric fields)",
+    "data_end": "ISO-8601 (geographic fields) or s (metric fields)",
+    "duration": "ISO-8601 duration",
+    "distance": "m",
+    "distance_km": "km",
+    "distance_to_goal": "m",
+    "distance_to_goal_km": "km",
+    "points": "m (local frame, x east, y north)",
+    "point_time": "s after departure",
+    "lonlat": "degrees (lon, lat; WGS 84)",
+}
+"""What every number of a route answer is measured in; every route answer (API and CLI) carries it as ``units``."""
+
 
 def iso_duration(seconds: float) -> str:
     """ISO-8601 duration of a route: ``PT2M30S``, ``P3DT4H``."""
