@@ -46,6 +46,14 @@ _NO_BOUND = np.zeros(0)
 """``to_go`` of a search without a deadline (never read)."""
 CANCEL_EVERY = 4096
 """Expansions between two looks at the cancel flag."""
+CACHE_SLOT_BYTES = 36
+"""Memory of one effort-cache slot (one edge at one speed): its key (4 bytes) and four float64s."""
+_EMPTY, _OK, _INFEASIBLE, _MIXED = 0, 1, 2, 3
+"""A cache slot's state (its key's low two bits): unused, feasible everywhere in its interval, infeasible
+everywhere, near the through-water limit somewhere (costed directly each time)."""
+_SPLIT = -3
+"""``_interval``: the samples straddle a snapshot."""
+_NO_CACHE = (np.zeros(0, dtype=np.int32), np.zeros((0, 4)))
 
 
 class GoalLinks(NamedTuple):
@@ -187,8 +195,103 @@ def _time_to_go(w, lat, goal, edges):  # type: ignore[no-untyped-def]
     return dist
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _holds(times, key, t0, duration):  # type: ignore[no-untyped-def]
+    """Whether every effort sample of a segment leaving at ``t0`` lasting ``duration`` s lies in ``key``'s interval
+    (``_interval``); the sample times as ``segment_cost`` computes them."""
+    n = times.shape[0]
+    if n == 1:
+        return True
+    first = t0 + (0.5 / k.EFFORT_SAMPLES) * duration
+    last = t0 + ((k.EFFORT_SAMPLES - 0.5) / k.EFFORT_SAMPLES) * duration
+    if key == -1:
+        return last <= times[0]
+    if key == n - 1:
+        return first >= times[n - 1]
+    return first >= times[key] and last < times[key + 1]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _interval(times, t0, duration):  # type: ignore[no-untyped-def]
+    """Where a segment's effort samples lie: -1 all at or before the first snapshot, ``n - 1`` all at or after the
+    last (or one snapshot: n = 1), s all in [T_s, T_s+1); ``_SPLIT`` when they straddle a snapshot."""
+    n = times.shape[0]
+    if n == 1:
+        return 0
+    first = t0 + (0.5 / k.EFFORT_SAMPLES) * duration
+    last = t0 + ((k.EFFORT_SAMPLES - 0.5) / k.EFFORT_SAMPLES) * duration
+    if last <= times[0]:
+        return -1
+    if first >= times[n - 1]:
+        return n - 1
+    if first < times[0]:
+        return _SPLIT
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if times[mid] <= first:
+            lo = mid
+        else:
+            hi = mid
+    return lo if last < times[lo + 1] else _SPLIT
+
+
+@njit(cache=True, nogil=True, **k.NO_REFCOUNT)
+def _edge_effort(w, cache, slot, x0, y0, x1, y1, t0, speed):  # type: ignore[no-untyped-def]
+    """``k.feasible_effort`` of a lattice edge at one speed, through ``cache`` (tag, coef): per slot (edge x speed) the
+    quadratic of ``k.segment_quadratic`` for the snapshot interval it was last costed in, so each later departure
+    in that interval costs a few flops instead of 8 bilinear samples at two snapshots. The slot keeps one interval:
+    a search costs an edge at each of a node's labels (4.6 times an edge and interval on the benchmark's field),
+    mostly in one interval. The same numbers as the direct integral to rounding (tests/unit/test_sweep_sharing.py),
+    the same through-water decisions (near the limit the slot costs directly each time). Empty cache: direct."""
+    tag, coef = cache
+    if tag.shape[0] == 0:
+        return k.feasible_effort(w, x0, y0, x1, y1, t0, speed)
+    times = w.gtimes
+    n = times.shape[0]
+    cur = tag[slot]
+    key = (cur >> 2) - 2
+    if cur == _EMPTY or not _holds(times, key, t0, coef[slot, 3]):
+        dx = x1 - x0
+        dy = y1 - y0
+        duration = k.ground_length(w, y0, y1, math.sqrt(dx * dx + dy * dy)) / speed
+        key = _interval(times, t0, duration)
+        if key == _SPLIT:
+            return k.feasible_effort(w, x0, y0, x1, y1, t0, speed)
+        if key == -1 or key == n - 1:
+            sa = 0 if key == -1 else n - 1
+            sb = sa
+            span = 0.0
+        else:
+            sa = key
+            sb = key + 1
+            span = times[key + 1] - times[key]
+        a, b, c, hi, lo = k.segment_quadratic(w, x0, y0, x1, y1, speed, duration, sa, sb, span)
+        limit = w.params[k.P_MAX_TW2]
+        state = _OK
+        if limit != k.NO_LIMIT2 and hi > limit * (1.0 - 1e-9):
+            state = _INFEASIBLE if lo > limit * (1.0 + 1e-9) else _MIXED
+        coef[slot, 0] = a
+        coef[slot, 1] = b
+        coef[slot, 2] = c
+        coef[slot, 3] = duration
+        cur = ((key + 2) << 2) | state
+        tag[slot] = cur
+    state = cur & 3
+    if state == _INFEASIBLE:
+        return -1.0
+    if state == _MIXED:
+        return k.feasible_effort(w, x0, y0, x1, y1, t0, speed)
+    acc = coef[slot, 0]
+    if key >= 0 and key < n - 1:
+        w0 = (t0 - times[key]) / (times[key + 1] - times[key])
+        acc = acc + w0 * (coef[slot, 1] + w0 * coef[slot, 2])
+    return w.params[k.P_KAPPA] * acc * coef[slot, 3] / k.EFFORT_SAMPLES
+
+
 @njit(cache=True, nogil=True)
-def _timed_search(w, lat, goal, edges, q):  # type: ignore[no-untyped-def]
+def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def]
     """Forward search of ``q`` (a ``Query``) on ``lat`` (``LatticeArrays``), each edge at each of the vessel's speeds whose
     through-water need stays within its limit (``k.feasible_effort``); no label arrives after ``deadline``
     (a label is dropped when its time plus ``to_go`` at its node, ``_time_to_go``'s lower bound on the time left,
@@ -198,7 +301,8 @@ def _timed_search(w, lat, goal, edges, q):  # type: ignore[no-untyped-def]
     arrival time, labels expanded, labels stored, status); an empty chain when the goal is
     unreachable, or when the search stopped: status ``SEARCH_FULL`` (the label store holds at
     most ``max_labels``: its arrays never grow past it) or ``SEARCH_CANCELLED`` (``cancel[0]`` set).
-    ``edges`` (n_nodes * n_offsets,) caches each edge's collision test. The chain's leg speeds (indices into
+    ``edges`` (n_nodes * n_offsets,) caches each edge's collision test, ``cache`` its efforts (``_edge_effort``;
+    slot ``edge * n_speeds + speed``). The chain's leg speeds (indices into
     the vessel's speeds, entry leg first, goal leg last) come as the seventh value.
     """
     x0, y0, h, nx, ny, offsets, free, coll_spacing = lat
@@ -349,7 +453,7 @@ def _timed_search(w, lat, goal, edges, q):  # type: ignore[no-untyped-def]
                     edges[e] = EDGE_BLOCKED if k.segment_blocked(w, ux, uy, vx, vy, n_samples) else EDGE_FREE
                 if edges[e] == EDGE_BLOCKED:
                     break
-                ev = k.feasible_effort(w, ux, uy, x0 + vi * h, vy, tu, sp)
+                ev = _edge_effort(w, cache, e * n_speeds + si, ux, uy, x0 + vi * h, vy, tu, sp)
                 if ev < 0.0:
                     continue
                 c = tv - t_dep if by_time else d + ev
@@ -371,13 +475,17 @@ def _timed_search(w, lat, goal, edges, q):  # type: ignore[no-untyped-def]
 class TimedConfig:
     """Lattice as the static planner's; ``time_tolerance`` in lattice-cell crossing times (0: a full
     Pareto search), at most ``front`` labels expanded per node (the cheapest); at most ``max_labels``
-    labels stored by one search (``LABEL_BYTES`` each: 6M is 240 MB), past which it stops with an error."""
+    labels stored by one search (``LABEL_BYTES`` each: 6M is 240 MB), past which it stops with an error; every
+    search of one planner shares its edge-effort cache, at most ``effort_cache_bytes``."""
 
     cell_fraction: float = 1.0 / 6.0
     reach: int = 3
     time_tolerance: float = 0.2
     front: int = 6
     max_labels: int = 6_000_000
+    effort_cache_bytes: int = 512_000_000
+    """Bound on the edge-effort cache (``CACHE_SLOT_BYTES`` a slot, one per edge and speed, memory touched only as
+    slots fill): past it, or on fields it does not fit (vortices, beta other than 2), efforts are computed directly."""
 
     @property
     def lattice_config(self) -> PlannerConfig:
@@ -411,6 +519,25 @@ class TimedPlanner:
         self.last_expanded = 0
         self.last_stored = 0
         self._to_go: FloatArray | None = None
+        self._cache: tuple[np.ndarray, np.ndarray] | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled (to a sweep's workers) without the effort cache: each process fills its own."""
+        return {**self.__dict__, "_cache": None}
+
+    def effort_cache(self) -> tuple[np.ndarray, np.ndarray]:
+        """(key, coefficients) per slot (``_edge_effort``), shared by every search of this planner (its departures and
+        starts, in this process; not by threads at once). Allocated lazily with ``np.zeros``/``np.empty``, so only the
+        pages of the slots filled are resident; empty where it does not apply or would pass ``effort_cache_bytes``."""
+        if self._cache is None:
+            a = self.world.arrays
+            slots = len(self.edges) * int(a.params[k.P_N_SPEEDS])
+            fits = a.vort.shape[0] == 0 and a.grid.shape[2] > 1 and a.grid.shape[3] > 1 and a.params[k.P_BETA] == 2.0
+            if fits and slots * CACHE_SLOT_BYTES <= self.config.effort_cache_bytes:
+                self._cache = (np.zeros(slots, dtype=np.int32), np.empty((slots, 4)))
+            else:
+                self._cache = _NO_CACHE
+        return self._cache
 
     def time_to_go(self) -> FloatArray:
         """``_time_to_go`` per node (s), computed on the first deadline and shared by every later search."""
@@ -482,7 +609,9 @@ class TimedPlanner:
         to_go = self.time_to_go() if deadline < math.inf else _NO_BOUND
         tol = c.time_tolerance * self.cell / w.vessel.speed
         query = Query(s[0], s[1], t0, deadline, to_go, by_time, tol, c.front, c.max_labels, (cancel or CancelFlag()).flag)
-        chain, effort, arrival, expanded, stored, status, legs = _timed_search(w.arrays, self.arrays, self.goal_links, self.edges, query)
+        chain, effort, arrival, expanded, stored, status, legs = _timed_search(
+            w.arrays, self.arrays, self.goal_links, self.edges, query, self.effort_cache()
+        )
         self.last_expanded = int(expanded)
         self.last_stored = int(stored)
         if status == SEARCH_CANCELLED:

@@ -330,6 +330,65 @@ def feasible_effort(w, x0, y0, x1, y1, t0, speed):  # type: ignore[no-untyped-de
     return effort if peak <= w.params[P_MAX_TW2] else -1.0
 
 
+@njit(cache=True, nogil=True, fastmath=True, **NO_REFCOUNT)
+def segment_quadratic(w, x0, y0, x1, y1, speed, duration, sa, sb, span):  # type: ignore[no-untyped-def]
+    """``segment_cost``'s integrand on a gridded field (no vortices, beta 2) as a quadratic in the departure,
+    for departures whose samples all lie between snapshots ``sa`` and ``sb`` (``span`` s apart; ``sa == sb``,
+    ``span`` 0: a constant snapshot, before or after the data). With ``w0`` the departure's fraction of the
+    interval, the sum of ``||v_still||^2`` over the samples is ``a + w0 * (b + w0 * c)``: the flow at a sample
+    is ``A + (w0 + c_k) (B - A)``, A and B the snapshots' bilinear values there, c_k its offset in the interval.
+
+    Returns (a, b, c, hi, lo): ``hi`` bounds every sample's ``||v_still||^2`` from above over the fractions the
+    interval allows (each is convex in ``w0``, so its largest is at an end), ``lo`` is the largest of their
+    minima (a sample always needs at least that)."""
+    grid = w.grid
+    ggeom = w.ggeom
+    dx = x1 - x0
+    dy = y1 - y0
+    length = math.sqrt(dx * dx + dy * dy)
+    hx = dx / length * speed
+    hy = dy / length * speed
+    first = 0.5 / EFFORT_SAMPLES * duration / span if span > 0.0 else 0.0
+    last = (EFFORT_SAMPLES - 0.5) / EFFORT_SAMPLES * duration / span if span > 0.0 else 0.0
+    w_lo = -first  # the fractions w0 for which every sample stays in the interval
+    w_hi = 1.0 - last if span > 0.0 else 0.0
+    a = 0.0
+    b = 0.0
+    c = 0.0
+    hi = 0.0
+    lo = 0.0
+    for k in range(EFFORT_SAMPLES):
+        t = (k + 0.5) / EFFORT_SAMPLES
+        i0, j0, tx, ty = _cell(ggeom, grid.shape[3], grid.shape[2], x0 + t * dx, y0 + t * dy)
+        au, av = _bilinear(grid, sa, i0, j0, tx, ty)
+        px = hx - au
+        py = hy - av
+        qx = 0.0
+        qy = 0.0
+        ck = 0.0
+        if sb != sa:
+            bu, bv = _bilinear(grid, sb, i0, j0, tx, ty)
+            qx = bu - au
+            qy = bv - av
+            ck = t * duration / span
+        rx = px - ck * qx
+        ry = py - ck * qy
+        q2 = qx * qx + qy * qy
+        rq = rx * qx + ry * qy
+        a += rx * rx + ry * ry
+        b -= 2.0 * rq
+        c += q2
+        for wk in (w_lo, w_hi):
+            ex = rx - wk * qx
+            ey = ry - wk * qy
+            hi = max(hi, ex * ex + ey * ey)
+        wm = min(max(rq / q2, w_lo), w_hi) if q2 > 0.0 else 0.0
+        ex = rx - wm * qx
+        ey = ry - wm * qy
+        lo = max(lo, ex * ex + ey * ey)
+    return a, b, c, hi, lo
+
+
 N_DIRS = 16  # headings per speed in the action table ``w.dirs``
 
 
