@@ -51,7 +51,7 @@ def _table(answer: dict[str, Any]) -> None:
 
 
 def cmd_departures(args: argparse.Namespace) -> int:
-    from app.cli.navigation import _starts, _with_goal
+    from app.cli.navigation import _provenance, _starts, _with_goal
     from app.domain.algorithms.departures import check_sweep, parse_every, run_pool, run_sequential, sweep_answer
     from app.domain.algorithms.timed import TimedPlanner
     from app.domain.experiments import load_scenario
@@ -66,8 +66,10 @@ def cmd_departures(args: argparse.Namespace) -> int:
     print(f"departures: {len(request.departures)} x {len(starts)} starts", file=sys.stderr)
     routes = run_sequential(planner, request) if args.workers == 1 else run_pool(planner, request, args.workers)
     answer = sweep_answer(routes, request, planner)
-    if args.json:
-        print(json.dumps(answer))
+    if args.json:  # the API's answer: units, the sweep, provenance
+        from app.domain.routes.route import UNITS
+
+        print(json.dumps({"units": UNITS, **answer, "provenance": _provenance(args, scenario)}, allow_nan=False))
     else:
         _table(answer)
     return 0
@@ -83,5 +85,5 @@ def register(sub: Any) -> None:
     p.add_argument("--arrive-by", metavar="T", help="deadline: each route the least effort that arrives by T; 'latest' lists the last departure that does")
     _add_points(p, goal=True)
     p.add_argument("--workers", type=int, help="processes planning departures at once (default: one per core; 1: in this process)")
-    p.add_argument("--json", action="store_true", help='print {"departures": [...], "best": [...], "latest": [...]}')
+    p.add_argument("--json", action="store_true", help='print {"units": {...}, "departures": [...], "best": [...], "latest": [...], "provenance": {...}}')
     p.set_defaults(handler=cmd_departures)

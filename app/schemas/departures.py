@@ -36,3 +36,4 @@ class DeparturesOut(BaseModel):
     )
     best: list[dict[str, Any] | None]
     latest: list[dict[str, Any] | None]
+    provenance: dict[str, Any] | None = Field(default=None, description="What the answer stands on, as /plan's (field, source, data span, request hash, version).")

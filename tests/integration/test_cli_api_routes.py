@@ -175,8 +175,11 @@ def test_cli_and_api_give_equal_departure_sweeps(files: tuple[Path, Path], api: 
     assert main([*cli, "--arrive-by", deadline, "--workers", "1", "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert [d["departure"] for d in served["departures"]] == ["2024-03-01T10:00:00Z", "2024-03-01T10:30:00Z", "2024-03-01T11:00:00Z"]
-    for key in ("departures", "best", "latest"):
+    assert list(printed) == list(served) == ["units", "departures", "best", "latest", "provenance"]
+    for key in ("units", "departures", "best", "latest"):
         assert printed[key] == served[key], key
+    assert printed["provenance"]["data_span"] == served["provenance"]["data_span"] == {"start": WINDOW[0], "end": WINDOW[1], "snapshots": 3}
+    assert printed["provenance"]["source"]["sha256"] == served["provenance"]["source"]["sha256"] == hashlib.sha256(files[0].read_bytes()).hexdigest()
     # best: the least effort among the departures that arrive by the deadline, found here from the list itself
     arriving = [d for d in served["departures"] if d["reached"] and datetime.fromisoformat(d["arrival"]) <= datetime.fromisoformat(deadline)]
     assert arriving and served["best"] == [min(arriving, key=lambda d: d["effort"])]

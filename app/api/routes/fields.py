@@ -193,13 +193,16 @@ async def plan(
 
 
 @router.post("/{field_id}/departures", response_model=DeparturesOut)
-async def departures(field_id: str, body: DeparturesRequest, session: SessionDep, settings: SettingsDep, request: Request) -> Any:
+async def departures(
+    field_id: str, body: DeparturesRequest, session: SessionDep, routes: RoutesDep, settings: SettingsDep, request: Request
+) -> Any:
     """The best departure in a window: the time-dependent planner's route from each start at each departure
     (``window``, every ``every``), in parallel; per start the least-effort one that arrives (``best``) and the
     latest that meets ``arrive_by`` (``latest``). Stops if the client hangs up first."""
 
     def answer(cancel: CancelFlag) -> Any:
         check_obstacles(settings, body.obstacles)
-        return field_departures(session, settings, field_id, body, cancel)
+        answer = field_departures(session, settings, field_id, body, cancel)
+        return {**answer, "provenance": routes.plan_provenance(session, field_id, request_of(request, body))}
 
     return await unless_client_gone(request, answer, f"POST /departures on field {field_id}")
