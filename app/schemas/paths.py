@@ -77,7 +77,7 @@ class PathPublic(BaseModel):
     distance_to_goal_km: float | None = Field(default=None, description="Geographic fields: distance_to_goal in km.")
     points: list[Point] = Field(description="[[x, y], ...] m, the start first.")
     point_time: list[float] = Field(
-        description="s after departure at each point, on the clock the effort integral runs on: a leg takes its ground length over the speed, a blocked step dt."
+        description="s after departure at each point, on the clock the effort integral ran on: a learned step takes its dt (step length over its speed), moved or blocked; a planned leg its ground length over the speed."
     )
     lonlat: list[LonLat] | None = Field(default=None, description="Geographic fields: points in [lon, lat] degrees.")
     max_through_water_speed: float | None = Field(
