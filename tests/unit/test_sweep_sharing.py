@@ -178,3 +178,23 @@ def test_the_cache_is_bounded_and_stays_with_its_process() -> None:
     assert len(blob) < slots * CACHE_SLOT_BYTES / 4  # a sweep's workers get the lattice, not the cache
     again = pickle.loads(blob)
     assert again.route(np.array([2000.0, 2500.0]), 0.0).effort == planner.route(np.array([2000.0, 2500.0]), 0.0).effort
+
+
+def test_a_sweep_on_a_spawned_pool_is_the_sequential_sweep() -> None:
+    """The service's path (``run_on_executor``): the planner goes pickled, without its cache, to spawned workers."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from app.domain.algorithms.departures import check_sweep, run_on_executor, run_sequential
+
+    f = field(1.7e9, 3600.0, n=8)
+    w = world(f, speed=1.0, max_through_water=1.5)
+    planner = TimedPlanner(w)
+    t0 = snapshot_times(f)[0]
+    request = check_sweep(planner, np.array([[2000.0, 2500.0], [25_000.0, 3000.0]]), (t0, t0 + 4 * 3600.0), 3600.0)
+    with ProcessPoolExecutor(2, mp_context=get_context("spawn")) as pool:
+        pooled = run_on_executor(pool, TimedPlanner(w), request)
+    for a_row, b_row in zip(run_sequential(planner, request), pooled, strict=True):
+        for a, b in zip(a_row, b_row, strict=True):
+            np.testing.assert_array_equal(a.points, b.points)
+            assert a.effort == b.effort
