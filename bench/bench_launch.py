@@ -8,7 +8,9 @@ uo/vo, the structure of ``subset()``; tests/unit/currents_files.py) with driftin
 about 0.6 m/s, imported by the product like any NetCDF scenario. Measures:
 
 - the sweep (``flowroute departures``' code): one departure (3 starts, lattice built) against the
-  whole window sequentially and on a pool of processes (target: at most 4x one departure on 2 cores);
+  whole window sequentially and on a pool of processes (target: at most 4x one departure on 2 cores),
+  and one departure with the planner's edge-effort cache off (``effort_cache_bytes=0``: every edge's
+  integral computed directly, as before the cache);
 - the cap: the largest through-water speed any route needs, against ``max_through_water``;
 - effort against an independent re-integration on the file's native grid (tests/unit/test_native_effort.py),
   on this field's routes and on ../shared/data's GLORYS file (bench/native_effort.py, 0.5 and 2 m/s);
@@ -31,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: app and tests' file writers
 from app.domain.algorithms.departures import check_sweep, run_pool, run_sequential, sweep_answer
-from app.domain.algorithms.timed import TimedPlanner
+from app.domain.algorithms.timed import TimedConfig, TimedPlanner
 from app.domain.experiments import load_scenario
 from tests.unit import currents_files
 from tests.unit.test_native_effort import native_effort
@@ -103,6 +105,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--days", type=int, default=30)
     parser.add_argument("--skip-glorys", action="store_true", help="skip the native-grid rows on ../shared/data's GLORYS file")
+    parser.add_argument(
+        "--skip-direct-sweep",
+        action="store_true",
+        help="skip re-planning the window sequentially without the effort cache (the routes' check)",
+    )
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="bench-launch-"))
     nc = write_field(folder, args.days)
@@ -115,18 +122,27 @@ def main() -> None:
     warm = TimedPlanner(world)
     warm.route(scenario.starts[0], t0)  # compile (or load numba's cache) before any timing
 
-    def one() -> Any:
-        planner = TimedPlanner(world)
+    def one(config: TimedConfig | None = None) -> Any:
+        planner = TimedPlanner(world, config)
         return run_sequential(planner, check_sweep(planner, scenario.starts, (t0, t0), DAY))
 
+    load_before = os.getloadavg()[0]
     _, one_s, one_cpu = timed(one)
+    direct = TimedConfig(effort_cache_bytes=0)
+    _, direct_s, direct_cpu = timed(lambda: one(direct))
     planner = TimedPlanner(world)
     request = check_sweep(planner, scenario.starts, window, DAY)
     routes, seq_s, seq_cpu = timed(lambda: run_sequential(TimedPlanner(world), request))
     par_routes, par_s, par_cpu = timed(lambda: run_pool(TimedPlanner(world), request, args.workers))
     _, again_s, again_cpu = timed(one)  # the baseline before and after the sweeps: the shared machine's load moves
+    _, again_direct_s, again_direct_cpu = timed(lambda: one(direct))
     one_s, one_cpu = min(one_s, again_s), min(one_cpu, again_cpu)
+    direct_s, direct_cpu = min(direct_s, again_direct_s), min(direct_cpu, again_direct_cpu)
+    load_after = os.getloadavg()[0]
     same = all(a.effort == b.effort for ra, rb in zip(routes, par_routes, strict=True) for a, b in zip(ra, rb, strict=True))
+    direct_routes, direct_seq_s, direct_seq_cpu = (None, 0.0, 0.0)
+    if not args.skip_direct_sweep:
+        direct_routes, direct_seq_s, direct_seq_cpu = timed(lambda: run_sequential(TimedPlanner(world, direct), request))
     answer = sweep_answer(par_routes, request, planner)
     by = check_sweep(planner, scenario.starts, window, DAY, deadline)
     by_answer = sweep_answer(run_pool(TimedPlanner(world), by, args.workers), by, planner)
@@ -135,7 +151,10 @@ def main() -> None:
     print(
         f"\nField: synthetic eddies, {args.days} daily snapshots, 1/4 degree, 10 x 10 degrees ({nc.stat().st_size / 1e6:.1f} MB CMEMS file);"
     )
-    print(f"vessel {SPEED} m/s, max_through_water {CAP} m/s; {os.cpu_count()} cores (loaded: shared machine)\n")
+    print(
+        f"vessel {SPEED} m/s, max_through_water {CAP} m/s; {os.cpu_count()} cores, load average {load_before:.1f} before "
+        f"the sweeps and {load_after:.1f} after (a shared machine: CPU seconds hold better than wall seconds)\n"
+    )
     print("| sweep | routes | seconds | x one departure | CPU s (all processes) | x one departure's CPU | target |")
     print("|---|---|---|---|---|---|---|")
     print(
@@ -143,14 +162,29 @@ def main() -> None:
         f"| {one_s:.1f} | 1.0 | {one_cpu:.1f} | 1.0 | |"
     )
     print(
+        f"| one departure, edge efforts computed directly (no cache; the faster of two) | {len(scenario.starts)} "
+        f"| {direct_s:.1f} | {direct_s / one_s:.2f} | {direct_cpu:.1f} | {direct_cpu / one_cpu:.2f} | |"
+    )
+    print(
         f"| {len(request.departures)} departures, sequential | {n} | {seq_s:.1f} | {seq_s / one_s:.2f} | {seq_cpu:.1f} | {seq_cpu / one_cpu:.2f} | |"
     )
+    if direct_routes is not None:
+        print(
+            f"| {len(request.departures)} departures, sequential, edge efforts computed directly | {n} | {direct_seq_s:.1f} "
+            f"| {direct_seq_s / one_s:.2f} | {direct_seq_cpu:.1f} | {direct_seq_cpu / one_cpu:.2f} | |"
+        )
     ok = "met" if par_s <= 4 * one_s else "MISSED"
     print(
         f"| {len(request.departures)} departures, {args.workers} processes | {n} | {par_s:.1f} | {par_s / one_s:.2f} "
         f"| {par_cpu:.1f} | {par_cpu / args.workers / one_cpu:.2f} per process | <= 4 ({ok}) |"
     )
-    print(f"\nParallel routes identical to sequential: {same}\n")
+    print(f"\nParallel routes identical to sequential: {same}")
+    if direct_routes is not None:
+        pairs = [(a, b) for ra, rb in zip(routes, direct_routes, strict=True) for a, b in zip(ra, rb, strict=True)]
+        points = all(np.array_equal(a.points, b.points) for a, b in pairs)
+        worst = max(abs(a.effort / b.effort - 1) for a, b in pairs if b.reached)
+        print(f"Routes identical to the sweep without the effort cache: {points} (efforts within {worst:.1e} relative)")
+    print()
 
     entries = answer["departures"]
     reached = [e for e in entries if e["reached"]]

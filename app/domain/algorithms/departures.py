@@ -6,10 +6,11 @@ search), then per start the cheapest departure that arrives (``best``) and the l
 still meets the deadline (``latest``).
 
 The departures are independent searches on one lattice, so they run in parallel: the lattice
-(``TimedPlanner``: free nodes, goal links) is built once and shared with every worker, and each
-task plans every start at one departure (its edge collision cache then serves them all). Here a
-pool of processes (``run_pool``: the CLI, and the service without Ray); the service sends the same
-task, ``route_departure``, to Ray when it runs one (app/adapters/ray_sweeps.py).
+(``TimedPlanner``: free nodes, goal links) is built once and shared with every worker, and the
+searches a worker runs share its planner's edge collision tests and edge-effort cache (each edge's
+effort in the snapshot interval it was last costed in: ``timed._edge_effort``). Here a pool of
+processes (``run_pool``: the CLI, and the service without Ray); the service sends the same task,
+``route_departure``, to Ray when it runs one (app/adapters/ray_sweeps.py).
 """
 
 from __future__ import annotations
