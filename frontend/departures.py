@@ -1,5 +1,7 @@
 """The viewer's departure search: for the last start clicked, the effort of the planner's route at each
-departure in the field's data (``POST /v1/fields/{id}/departures``), charted with the best marked.
+departure in the field's data (``POST /v1/fields/{id}/departures``), charted with the best marked. An analytic
+field that changes in time (drifting vortices) has no data span: the search spans ``timeline.analytic_span``
+from its reference time, the slider's marked window.
 
 The chart lies in the scene just south of the map, one bar per departure, because viser's panel
 charts (uPlot) take no clicks and the scene does: clicking a bar draws that departure's route
@@ -69,7 +71,7 @@ class Sweep:
 
 
 def default_every(times: Sequence[Any], count: int = DEFAULT_DEPARTURES) -> float:
-    """A step that gives about ``count`` departures over the data's span (s), at least 1 s."""
+    """A step that gives about ``count`` departures from the first of ``times`` to the last (s), at least 1 s."""
     span = tl.to_seconds(times[-1]) - tl.to_seconds(times[0])
     return max(1.0, span / max(1, count - 1))
 
@@ -88,7 +90,8 @@ class DeparturesPanel:
         self.folder = gui.add_folder("Departures", expand_by_default=False)
         with self.folder:
             gui.add_markdown(
-                "The best time to leave from the last start clicked, for the selected job's goal and vessel. "
+                "The best time to leave from the last start clicked, for the selected job's goal and vessel, over the "
+                "field's data (on an analytic field, the time slider's marked window). "
                 "The chart appears below the map: click a bar to draw that departure's route and show its time."
             )
             self.count = gui.add_slider("Count", min=2, max=40, step=1, initial_value=DEFAULT_DEPARTURES)
@@ -97,23 +100,24 @@ class DeparturesPanel:
         self.search_btn.on_click(lambda _: guarded(self.search))
 
     def search(self) -> None:
-        """Ask the API for every departure over the field's data from the last start; chart them."""
+        """Ask the API for every departure over the field's data (an analytic field's window) from the last start; chart them."""
         state = self.viewer.state
-        field, jobs = state.field, state.selected_jobs()
-        times = (field or {}).get("times") or []
-        if field is None or len(times) < 2:
-            self.status_md.content = "This field has one snapshot (no time axis): departures are searched on data with several times."
+        field, jobs, axis = state.field, state.selected_jobs(), state.axis
+        if field is None or axis is None:
+            self.status_md.content = "This field does not change in time: every departure meets the same flow."
             return
         if not state.starts or not jobs:
             self.status_md.content = "Select a job and click a start on the map first."
             return
         job = jobs[0]
+        times = field.get("times") or []  # the data's own times (no rounding can leave its span), else the analytic window
+        window = [tl.to_api(t, state.geographic_field) for t in axis.window] if axis.analytic else [times[0], times[-1]]
         body: JSON = {
             "goal": list(job["goal"]),
             "obstacles": job.get("obstacles") or [],
             "starts": [list(map(float, state.starts[-1]))],
-            "window": [times[0], times[-1]],
-            "every": default_every(times, int(self.count.value)),
+            "window": window,
+            "every": default_every(window, int(self.count.value)),
         }
         if job.get("vessel"):
             body["vessel"] = {k: v for k, v in job["vessel"].items() if k in ("speed", "step_length", "speeds", "max_through_water")}

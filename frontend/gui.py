@@ -36,7 +36,7 @@ class Gui:
             self.job_dd = gui.add_dropdown("Jobs", (NO_JOBS,), hint="A job, or all succeeded jobs of a batch")
             self.view_dd = gui.add_dropdown("View", (VIEW_2D, VIEW_3D))
             self.status_md = gui.add_markdown("Connecting to the API ...")
-        self.time_folder = gui.add_folder("Time", visible=False)  # shown for fields with several times
+        self.time_folder = gui.add_folder("Time", visible=False)  # shown for fields that change in time
         with self.time_folder:
             self.time_slider: Any = gui.add_slider("Time", min=0, max=1, step=1, initial_value=0)
             self.time_md = gui.add_markdown("")
@@ -91,7 +91,8 @@ class Gui:
 
     def set_time_axis(self, axis: TimeAxis | None, value_s: float | None, on_change: Callable[[], None]) -> None:
         """A new slider for ``axis`` (its range, unit and the snapshots as marks) at ``value_s`` field seconds,
-        or the time folder hidden for a field with one time. viser cannot change a slider's marks, so it is replaced."""
+        or the time folder hidden for a field that does not change in time. viser cannot change a slider's marks, so it
+        is replaced."""
         self.time_folder.visible = axis is not None
         if axis is None or value_s is None:
             return
@@ -105,7 +106,11 @@ class Gui:
                 step=axis.step,
                 initial_value=round(min(max(axis.to_slider(value_s), 0.0), axis.slider_max), 6),
                 marks=axis.marks(),
-                hint="From the field's first time; the marks are its snapshots",
+                hint=(
+                    "From the field's reference time (it holds at every time); the marks end the departure search"
+                    if axis.analytic
+                    else "From the field's first time; the marks are its snapshots"
+                ),
                 order=order,
             )
         self.time_slider.on_update(lambda _: on_change())

@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from frontend import charts, colors, formats, mapframe, tables
 from frontend import timeline as tl
 from frontend.client import JSON, ApiError, FlowRouteClient
@@ -20,6 +22,10 @@ GRID_CACHE = 8
 """Grids kept per shown time: scrubbing back and forth over the snapshots costs no new request."""
 SHORT_NAMES = {"qlearning": "Q", "sarsa": "SARSA", "dqn": "DQN", "dueling_dqn": "Duel", "pqn": "PQN"}
 PAPER_START_FRACTIONS = ((10 / 120, 20 / 100), (12 / 120, 80 / 100), (20 / 120, 85 / 100), (80 / 120, 10 / 100))
+PROBE_CELLS = 24
+CHANGE_TOLERANCE = 1e-3
+"""A field listed with one time changes in time when its flow, sampled on a ``PROBE_CELLS`` lattice at its time and
+across ``timeline.analytic_span``, moves by more than this fraction of its V_fm anywhere (the API rounds to 1e-6 m/s)."""
 
 
 def default_starts(field: JSON) -> list[Start]:
@@ -124,6 +130,8 @@ class ViewerState:
         """The shown time, field seconds: the field and the vessels are drawn at it."""
         self.departure: float | None = None
         """When routes leave, field seconds; None: the API's default, the field's first time."""
+        self.changes_in_time = False
+        """Whether the field's flow changes in time: several snapshots, or an analytic field that drifts."""
         self._grids: dict[float, mapframe.FieldGrid] = {}
 
     # --- fields ------------------------------------------------------------------------
@@ -160,10 +168,27 @@ class ViewerState:
         self.starts = default_starts(field)
         self.routes, self.planner_routes = {}, []
         self.jobs, self.selections, self.selected = [], {}, ""
-        self.axis = tl.TimeAxis.of_field(field, self.geographic_field)
+        self.changes_in_time = len(field.get("times") or []) > 1 or self._changes_in_time(field)
+        self.axis = tl.TimeAxis.of_field(field, self.geographic_field, changes_in_time=self.changes_in_time)
         self.time = self.axis.first if self.axis else None
         self.departure = None
         self._grids = {} if self.time is None else {self.time: self.grid}
+
+    def _changes_in_time(self, field: JSON) -> bool:
+        """Whether a field listed with one time still changes in time (drifting Lamb vortices: the API lists only
+        their reference time and says nothing of the drift). Its flow is compared, on a coarse lattice, at that
+        time and half and all of ``timeline.analytic_span`` later; a static gridded field holds its snapshot there."""
+        geographic = field.get("geo") is not None
+        times = field.get("times") or [0.0]
+        first, span = tl.to_seconds(times[0]), tl.analytic_span(field["bounds"])
+        nx, ny = mapframe.grid_request_shape(field["bounds"], PROBE_CELLS)
+        grids = [self.api.grid(field["id"], nx, ny, tl.to_api(first + f * span, geographic)) for f in (0.0, 0.5, 1.0)]
+        tolerance = CHANGE_TOLERANCE * max(float(field["v_fm"]), 1e-9)
+        for later in grids[1:]:
+            moved = np.hypot(later.u - grids[0].u, later.v - grids[0].v)
+            if np.any(moved[np.isfinite(moved)] > tolerance):
+                return True
+        return False
 
     # --- time --------------------------------------------------------------------------
 
@@ -194,15 +219,17 @@ class ViewerState:
         if self.axis is None or self.time is None:
             return ""
         zone = " UTC" if self.geographic_field else ""
-        past = " (past the data: the last snapshot's flow)" if self.time > self.axis.snapshots[-1] else ""
+        end = self.axis.data_end
+        past = " (past the data: the last snapshot's flow)" if end is not None and self.time > end else ""
         return f"Shown: **{self.time_text(self.time)}{zone}**{past}  \nRoutes leave at **{self.time_text(self.departure)}{zone}**."
 
     def depart_at_shown_time(self) -> str:
         """Routes leave at the shown time from now on: every route is asked again; returns the status line."""
         if self.time is None:
             return "This field has one time: routes leave at it."
-        if self.axis is not None and self.time > self.axis.snapshots[-1]:  # the API refuses a departure after the data
-            last = self.time_text(self.axis.snapshots[-1])
+        end = None if self.axis is None else self.axis.data_end
+        if end is not None and self.time > end:  # the API refuses a departure after the data
+            last = self.time_text(end)
             return f"Routes leave within the data only: move the slider to {last} or before (routes still leave at {self.time_text(self.departure)})."
         self.departure = self.time
         message = self.query_routes()
@@ -215,7 +242,7 @@ class ViewerState:
             return False
         arrivals = [tl.to_seconds(p["arrival"]) for _, paths in self.drawn_routes() for p in paths]
         arrivals += [tl.to_seconds(p["arrival"]) for p in self.planner_routes]
-        axis = tl.TimeAxis.of_field(self.field, self.geographic_field, max(arrivals, default=None))
+        axis = tl.TimeAxis.of_field(self.field, self.geographic_field, max(arrivals, default=None), changes_in_time=self.changes_in_time)
         changed = axis != self.axis
         self.axis = axis
         return changed

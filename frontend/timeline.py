@@ -42,27 +42,70 @@ def time_text(seconds: float, geographic: bool) -> str:
     return format_quantity(seconds, "s")
 
 
+ANALYTIC_CROSSINGS = 2.0
+REFERENCE_SPEED = 1.0
+"""An analytic field that changes in time has no data span: its slider runs ``ANALYTIC_CROSSINGS`` crossings of the
+workspace's longer side at ``REFERENCE_SPEED`` m/s (the API's default vessel speed) from its reference time, long
+enough for routes leaving across it to meet different flows (the drifting-vortices scenario: 240 s, its vortices
+drift 24-38 m, two to four core radii)."""
+
+
+def analytic_span(bounds: Mapping[str, float]) -> float:
+    """The slider's span (s) on an analytic field that changes in time: see ``ANALYTIC_CROSSINGS``."""
+    side = max(float(bounds["x_max"]) - float(bounds["x_min"]), float(bounds["y_max"]) - float(bounds["y_min"]))
+    return ANALYTIC_CROSSINGS * side / REFERENCE_SPEED
+
+
 @dataclass(frozen=True)
 class TimeAxis:
     """The slider's axis: field seconds ``first``..``last``, shown in ``unit`` (h or s) from ``first``.
 
     ``snapshots`` are the field's own times (the slider's marks); ``last`` may run past the
     last snapshot so vessels can be followed to their arrival (the flow holds the last snapshot).
+    On an analytic field that changes in time (``analytic``) the flow holds at every time: the
+    axis runs ``analytic_span`` from the field's reference time (or on to the latest arrival), and no data ends.
     """
 
     first: float
     last: float
     snapshots: tuple[float, ...]
     geographic: bool
+    window_end: float | None = None
+    """Analytic fields: where departure searches end (``first`` plus ``analytic_span``); None on data."""
 
     @classmethod
-    def of_field(cls, field: Mapping[str, Any], geographic: bool, until: float | None = None) -> TimeAxis | None:
-        """The field's axis, or None for a field with one time (nothing to scrub: the slider is hidden)."""
+    def of_field(
+        cls, field: Mapping[str, Any], geographic: bool, until: float | None = None, *, changes_in_time: bool = False
+    ) -> TimeAxis | None:
+        """The field's axis, or None for a field that does not change in time (nothing to scrub: the slider is hidden).
+
+        A field with several times spans its data; one with one time spans ``analytic_span`` when it
+        ``changes_in_time`` (an analytic field: the API lists only its reference time)."""
         times = sorted(to_seconds(t) for t in field.get("times") or [])
-        if len(times) < 2:
+        if len(times) >= 2:
+            last = times[-1] if until is None else max(times[-1], until)
+            return cls(times[0], last, tuple(times), geographic)
+        if not changes_in_time:
             return None
-        last = times[-1] if until is None else max(times[-1], until)
-        return cls(times[0], last, tuple(times), geographic)
+        first = times[0] if times else 0.0
+        end = first + analytic_span(field["bounds"])
+        return cls(first, end if until is None else max(end, until), (first,), geographic, window_end=end)
+
+    @property
+    def analytic(self) -> bool:
+        return self.window_end is not None
+
+    @property
+    def data_end(self) -> float | None:
+        """The last time the flow is data (after it the last snapshot holds); None on analytic fields."""
+        return None if self.analytic else self.snapshots[-1]
+
+    @property
+    def window(self) -> tuple[float, float]:
+        """The departures a search spans (field s): the data's times, or ``analytic_span`` on an analytic field."""
+        if self.window_end is not None:
+            return self.first, self.window_end
+        return self.snapshots[0], self.snapshots[-1]
 
     @property
     def unit(self) -> str:
@@ -97,9 +140,10 @@ class TimeAxis:
         return self.first + float(value) * self.scale
 
     def marks(self) -> tuple[tuple[float, str], ...]:
-        """The snapshots, labelled (``09-15 12h`` on geographic fields, ``+40 s`` on metric ones)."""
+        """The snapshots, labelled (``09-15 12h`` on geographic fields, ``+40 s`` on metric ones); on analytic
+        fields the reference time and the departure window's end."""
         out = []
-        for t in self.snapshots:
+        for t in self.snapshots + ((self.window_end,) if self.window_end is not None else ()):
             text = datetime.fromtimestamp(round(t), tz=UTC).strftime("%m-%d %Hh") if self.geographic else f"{self.to_slider(t):g}"
             out.append((round(self.to_slider(t), 6), text))
         return tuple(out)

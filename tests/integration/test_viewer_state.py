@@ -199,3 +199,33 @@ def test_the_grid_at_a_time_and_its_refusals(api: FlowRouteClient, client: httpx
     if geographic is not None:  # the uploaded field of the test above: ISO-8601 only
         answer = client.get(f"/v1/fields/{geographic['id']}/grid", params={"nx": 3, "ny": 3, "time": "12"})
         assert answer.status_code == 422 and "ISO-8601" in answer.text and answer.json()["detail"][0]["loc"] == ["query", "time"]
+
+
+def test_a_drifting_analytic_field_gets_a_time_axis_and_its_flow_moves_with_it(api: FlowRouteClient, client: httpx.Client) -> None:
+    # One vortex drifting east at 0.2 m/s: listed with one time (t = 0), yet its flow changes in time.
+    body = {**lamb_field(2.5), "name": "state-drift"}
+    body["vortices"] = [{**body["vortices"][0], "drift": [0.2, 0.0]}]
+    drifting = create(client, body)
+    assert drifting["times"] == [0.0]
+    state = ViewerState(api)
+    state.set_fields(api.fields())
+    state.select_field(next(f for f in state.fields if f["id"] == drifting["id"]))
+    axis = state.axis
+    assert state.changes_in_time and axis is not None and axis.analytic and axis.data_end is None
+    assert (axis.first, axis.window) == (0.0, (0.0, 240.0))  # two crossings of the 120 m side at 1 m/s
+    assert "past the data" not in state.time_markdown()
+
+    def centre_x() -> float:
+        """The x of the drawn grid's slowest node (a Lamb vortex is still at its centre)."""
+        assert state.grid is not None
+        j, i = np.unravel_index(int(np.nanargmin(state.grid.speed)), state.grid.speed.shape)
+        assert abs(float(state.grid.y[j]) - 30.0) < 1.0
+        return float(state.grid.x[i])
+
+    assert centre_x() == pytest.approx(30.0, abs=1.0)
+    assert state.set_time(120.0) and state.time == 120.0
+    assert centre_x() == pytest.approx(30.0 + 0.2 * 120.0, abs=1.0)  # the closed form's centre, x + u t
+    # The same field without drift does not change in time: no axis, no slider.
+    static = create(client, lamb_field(2.5))
+    state.select_field(static)
+    assert not state.changes_in_time and state.axis is None and not state.set_time(120.0)
