@@ -483,7 +483,7 @@ class TimedConfig:
     time_tolerance: float = 0.2
     front: int = 6
     max_labels: int = 6_000_000
-    effort_cache_bytes: int = 512_000_000
+    effort_cache_bytes: int = 256_000_000
     """Bound on the edge-effort cache (``CACHE_SLOT_BYTES`` a slot, one per edge and speed, memory touched only as
     slots fill): past it, or on fields it does not fit (vortices, beta other than 2), efforts are computed directly."""
 
