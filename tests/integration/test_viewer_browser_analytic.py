@@ -9,6 +9,7 @@ on the drifting field, the viewer in-process, one Chromium page (about a minute 
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from collections.abc import Iterator
@@ -42,7 +43,11 @@ def setup() -> Iterator[dict[str, Any]]:
     sandbox = Sandbox()
     try:
         static, _ = sandbox.create_field(REPO / "scenarios" / "paper-exp1.json")  # first: the field the viewer opens on
-        drifting, spec = sandbox.create_field(REPO / "scenarios" / "drifting-vortices.json")
+        spec = json.loads((REPO / "scenarios" / "drifting-vortices.json").read_text())
+        body = {"source": "lamb", "name": spec["name"], "bounds": spec["bounds"], "vortices": spec["vortices"], "starts": [spec["starts"][-1]]}
+        response = sandbox.http.post("/v1/fields", json=body)  # one start: one learned and one planned route to wait for
+        assert response.status_code == 201, response.text
+        drifting = response.json()
         assert static["times"] == drifting["times"] == [0.0]  # the API lists one time for both
         (job,) = sandbox.train(drifting["id"], spec, [{"algorithm": "qlearning", "episodes": 5, "max_steps": 40, "seed": 0}])
         handle = start_viewer(sandbox.url, "127.0.0.1", 0, poll_s=1.0)
@@ -98,7 +103,7 @@ def test_a_drifting_analytic_field_shows_the_time_slider_and_a_static_one_does_n
     latest = max(tl.to_seconds(p["arrival"]) for p in viewer.state.routes[job["id"]] + viewer.state.planner_routes)
     assert axis.last == max(SPAN, latest)  # the slider reaches every arrival
     slider_label(page).first.wait_for(state="visible", timeout=30_000)
-    page.get_by_text(re.compile(r"Shown: 0 s\b")).first.wait_for(timeout=15_000)  # the shown time, in the field's units
+    page.get_by_text(re.compile(r"Shown: 0 s\b")).first.wait_for(timeout=60_000)  # the shown time, in the field's units
 
     # Typed into the slider's box: the flow drawn is the closed form's at that time (the vortices have moved).
     before = viewer.state.grid
@@ -109,7 +114,8 @@ def test_a_drifting_analytic_field_shows_the_time_slider_and_a_static_one_does_n
     after = viewer.state.grid
     assert before is not None and after is not None
     assert float(np.nanmax(np.hypot(after.u - before.u, after.v - before.v))) > 0.1  # m/s: vortices 12-19 m away
-    page.get_by_text(re.compile(r"Shown: 2 min\b")).first.wait_for(timeout=15_000)
+    wait_for(lambda: "Shown: **2 min**" in viewer.gui.time_md.content, 30, "the shown time in the panel")
+    page.get_by_text(re.compile(r"Shown: 2 min\b")).first.wait_for(timeout=60_000)  # a loaded 2-core machine renders slowly
 
 
 def test_clicking_a_departure_of_a_drifting_field_draws_its_route_and_moves_the_slider(setup: dict[str, Any]) -> None:
