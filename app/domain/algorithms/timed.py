@@ -40,8 +40,8 @@ from app.domain.navigation.world import World
 
 EDGE_UNKNOWN, EDGE_FREE, EDGE_BLOCKED = 0, 1, 2
 SEARCH_DONE, SEARCH_FULL, SEARCH_CANCELLED = 0, 1, 2
-LABEL_BYTES = 40
-"""Memory of one label: node, time and parent (8 bytes each) and its heap slot (key and value)."""
+LABEL_BYTES = 48
+"""Memory of one label: node, time, effort and parent (8 bytes each) and its heap slot (key and value)."""
 _NO_BOUND = np.zeros(0)
 """``to_go`` of a search without a deadline (never read)."""
 CANCEL_EVERY = 4096
@@ -74,6 +74,9 @@ class Query(NamedTuple):
     deadline: float
     to_go: np.ndarray
     """``_time_to_go`` per node (s): read only with a deadline (may be empty without)."""
+    effort_to_go: np.ndarray
+    """``_effort_to_go`` per node (m^2/s, a lower bound on the effort left): labels are ordered by their effort plus
+    it (A*; zeros: by effort alone). Not read by an earliest-arrival search."""
     by_time: bool
     """Labels ordered by arrival time instead of effort: the earliest arrival (its "effort" is that time)."""
     tol: float
@@ -185,6 +188,93 @@ def _time_to_go(w, lat, goal, edges):  # type: ignore[no-untyped-def]
             if edges[e] == EDGE_UNKNOWN:
                 n_samples = max(1, math.ceil(length / coll_spacing))
                 edges[e] = EDGE_BLOCKED if k.segment_blocked(w, x0 + ui * h, uy, vx, vy, n_samples) else EDGE_FREE
+            if edges[e] == EDGE_BLOCKED:
+                continue
+            dist[u] = du
+            if size >= hk.shape[0]:
+                hk = _grow(hk, 2 * size)
+                hv = _grow(hv, 2 * size)
+            size = _heap_push(hk, hv, size, du, u)
+    return dist
+
+
+@njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _leg_floor(w, peak, x0, y0, x1, y1):  # type: ignore[no-untyped-def]
+    """A lower bound on ``k.feasible_effort`` of a straight leg at any departure and any of the vessel's speeds.
+
+    ``peak`` (grid rows, columns): at each grid node the largest flow component along the leg's heading over every
+    snapshot (or the largest flow speed, for any heading). At each of the leg's ``EFFORT_SAMPLES`` samples the flow
+    is a convex combination of its grid cell's corners at two snapshots, so its component along the heading is at
+    most their largest ``peak``, and ``||v_ground - v_flow||`` is at least the speed less that; the leg takes its
+    ground length over the speed."""
+    params = w.params
+    ggeom = w.ggeom
+    nyg, nxg = peak.shape
+    dx = x1 - x0
+    dy = y1 - y0
+    glen = k.ground_length(w, y0, y1, math.sqrt(dx * dx + dy * dy))
+    beta = params[k.P_BETA]
+    best = np.inf
+    for si in range(int(params[k.P_N_SPEEDS])):
+        sp = w.dirs[si * k.N_DIRS, 2]
+        acc = 0.0
+        for s in range(k.EFFORT_SAMPLES):
+            t = (s + 0.5) / k.EFFORT_SAMPLES
+            i0, j0, _tx, _ty = k._cell(ggeom, nxg, nyg, x0 + t * dx, y0 + t * dy)
+            m = max(peak[j0, i0], peak[j0, i0 + 1], peak[j0 + 1, i0], peak[j0 + 1, i0 + 1])
+            gap = max(sp - m, 0.0)
+            acc += gap * gap if beta == 2.0 else gap**beta
+        best = min(best, params[k.P_KAPPA] * acc * (glen / sp) / k.EFFORT_SAMPLES)
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _effort_to_go(w, lat, goal, edges, peak, along):  # type: ignore[no-untyped-def]
+    """A lower bound (m^2/s) on the effort from each lattice node to the goal, for any departure: a backward Dijkstra
+    over the search's free edges (and collision cache) costed by ``_leg_floor``, with ``along[o]`` its ``peak`` for
+    the edges of offset ``o`` and ``peak`` (the largest flow speed) for the goal legs. The search's A* heuristic: it is consistent (each edge's floor is at most its
+    effort at any time), so the first goal label popped is still the least effort; it only spares the labels that
+    could not beat it. inf where the goal is out of reach."""
+    x0, y0, h, nx, ny, offsets, free, coll_spacing = lat
+    goal_x, goal_y, near_goal = goal
+    n_off = offsets.shape[0]
+    dist = np.full(nx * ny, np.inf)
+    hk = np.empty(nx * ny * 4 + 16)
+    hv = np.empty(nx * ny * 4 + 16, dtype=np.int64)
+    size = 0
+    for n in range(nx * ny):
+        if near_goal[n]:
+            dist[n] = _leg_floor(w, peak, x0 + (n % nx) * h, y0 + (n // nx) * h, goal_x, goal_y)
+            if size >= hk.shape[0]:
+                hk = _grow(hk, 2 * size)
+                hv = _grow(hv, 2 * size)
+            size = _heap_push(hk, hv, size, dist[n], n)
+    while size > 0:
+        d, v, size = _heap_pop(hk, hv, size)
+        if d > dist[v]:
+            continue
+        vi = v % nx
+        vj = v // nx
+        vx = x0 + vi * h
+        vy = y0 + vj * h
+        for o in range(n_off):
+            ui = vi - offsets[o, 0]
+            uj = vj - offsets[o, 1]
+            if ui < 0 or uj < 0 or ui >= nx or uj >= ny:
+                continue
+            u = uj * nx + ui
+            if not free[u]:
+                continue
+            ux = x0 + ui * h
+            uy = y0 + uj * h
+            du = d + _leg_floor(w, along[o], ux, uy, vx, vy)
+            if du >= dist[u]:
+                continue
+            e = u * n_off + o
+            if edges[e] == EDGE_UNKNOWN:
+                length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
+                n_samples = max(1, math.ceil(length / coll_spacing))
+                edges[e] = EDGE_BLOCKED if k.segment_blocked(w, ux, uy, vx, vy, n_samples) else EDGE_FREE
             if edges[e] == EDGE_BLOCKED:
                 continue
             dist[u] = du
@@ -307,7 +397,7 @@ def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def
     """
     x0, y0, h, nx, ny, offsets, free, coll_spacing = lat
     goal_x, goal_y, near_goal = goal
-    sx, sy, t_dep, deadline, to_go, by_time, tol, front, max_labels, cancel = q
+    sx, sy, t_dep, deadline, to_go, floor, by_time, tol, front, max_labels, cancel = q
     n_speeds = int(w.params[k.P_N_SPEEDS])
     bounded = deadline < np.inf
     n_nodes = nx * ny
@@ -326,6 +416,7 @@ def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def
     cap = min(1 << 16, max_labels)
     l_node = np.empty(cap, dtype=np.int64)
     l_time = np.empty(cap)
+    l_eff = np.empty(cap)
     l_parent = np.empty(cap, dtype=np.int64)
     l_speed = np.empty(cap, dtype=np.int64)
     hcap = min(1 << 18, max_labels)
@@ -360,22 +451,25 @@ def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def
                 if n_labels >= l_node.shape[0]:
                     l_node = _grow(l_node, min(2 * n_labels, max_labels))
                     l_time = _grow(l_time, min(2 * n_labels, max_labels))
+                    l_eff = _grow(l_eff, min(2 * n_labels, max_labels))
                     l_parent = _grow(l_parent, min(2 * n_labels, max_labels))
                     l_speed = _grow(l_speed, min(2 * n_labels, max_labels))
                 l_node[n_labels] = n
                 l_time[n_labels] = tx
+                l_eff[n_labels] = ex
                 l_parent[n_labels] = -1
                 l_speed[n_labels] = si
                 if size >= hk.shape[0]:
                     hk = _grow(hk, min(2 * size, max_labels))
                     hv = _grow(hv, min(2 * size, max_labels))
-                size = _heap_push(hk, hv, size, tx - t_dep if by_time else ex, n_labels)
+                size = _heap_push(hk, hv, size, tx - t_dep if by_time else ex + floor[n], n_labels)
                 n_labels += 1
     expanded = 0
     while size > 0:
-        d, lab, size = _heap_pop(hk, hv, size)
+        key, lab, size = _heap_pop(hk, hv, size)
         u = l_node[lab]
         tu = l_time[lab]
+        d = key if by_time else l_eff[lab]
         if u < 0:  # a goal label: the cheapest way to the goal
             chain_len = 0
             p = l_parent[lab]
@@ -403,6 +497,7 @@ def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def
         if n_labels + (n_off + 1) * n_speeds >= l_node.shape[0]:
             l_node = _grow(l_node, min(2 * l_node.shape[0], max_labels))
             l_time = _grow(l_time, min(2 * l_time.shape[0], max_labels))
+            l_eff = _grow(l_eff, min(2 * l_eff.shape[0], max_labels))
             l_parent = _grow(l_parent, min(2 * l_parent.shape[0], max_labels))
             l_speed = _grow(l_speed, min(2 * l_speed.shape[0], max_labels))
         if size + (n_off + 1) * n_speeds >= hk.shape[0]:
@@ -424,6 +519,7 @@ def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def
                     continue
                 l_node[n_labels] = -1
                 l_time[n_labels] = tg
+                l_eff[n_labels] = d + eg
                 l_parent[n_labels] = lab
                 l_speed[n_labels] = si
                 size = _heap_push(hk, hv, size, tg - t_dep if by_time else d + eg, n_labels)
@@ -464,9 +560,10 @@ def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def
                     pend_t[v] = tv
                 l_node[n_labels] = v
                 l_time[n_labels] = tv
+                l_eff[n_labels] = c
                 l_parent[n_labels] = lab
                 l_speed[n_labels] = si
-                size = _heap_push(hk, hv, size, c, n_labels)
+                size = _heap_push(hk, hv, size, c if by_time else c + floor[v], n_labels)
                 n_labels += 1
     return np.empty(0, dtype=np.int64), np.inf, np.inf, expanded, n_labels, SEARCH_DONE, np.empty(0, dtype=np.int64)
 
@@ -519,6 +616,7 @@ class TimedPlanner:
         self.last_expanded = 0
         self.last_stored = 0
         self._to_go: FloatArray | None = None
+        self._floor: FloatArray | None = None
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
 
     def __getstate__(self) -> dict[str, Any]:
@@ -538,6 +636,23 @@ class TimedPlanner:
             else:
                 self._cache = _NO_CACHE
         return self._cache
+
+    def effort_to_go(self) -> FloatArray:
+        """``_effort_to_go`` per node (m^2/s), computed on the first search and shared by every later one (all
+        departures and starts: work a sweep shares); zeros (no heuristic: plain effort order) on analytic fields,
+        whose flow has no grid to bound it on."""
+        if self._floor is None:
+            a = self.world.arrays
+            if a.vort.shape[0] == 0 and a.grid.shape[2] > 1 and a.grid.shape[3] > 1:
+                u, v = a.grid[:, 0], a.grid[:, 1]  # (snapshots, rows, columns)
+                peak = np.sqrt(u**2 + v**2).max(axis=0)
+                off = self.arrays.offsets.astype(np.float64)
+                heading = off / np.hypot(off[:, 0], off[:, 1])[:, None]  # the frame is conformal: its directions are true
+                along = np.stack([(hx * u + hy * v).max(axis=0) for hx, hy in heading])
+                self._floor = _effort_to_go(a, self.arrays, self.goal_links, self.edges, peak, np.ascontiguousarray(along))
+            else:
+                self._floor = np.zeros(self.nx * self.ny)
+        return self._floor
 
     def time_to_go(self) -> FloatArray:
         """``_time_to_go`` per node (s), computed on the first deadline and shared by every later search."""
@@ -608,7 +723,8 @@ class TimedPlanner:
         c = self.config
         to_go = self.time_to_go() if deadline < math.inf else _NO_BOUND
         tol = c.time_tolerance * self.cell / w.vessel.speed
-        query = Query(s[0], s[1], t0, deadline, to_go, by_time, tol, c.front, c.max_labels, (cancel or CancelFlag()).flag)
+        floor = _NO_BOUND if by_time else self.effort_to_go()
+        query = Query(s[0], s[1], t0, deadline, to_go, floor, by_time, tol, c.front, c.max_labels, (cancel or CancelFlag()).flag)
         chain, effort, arrival, expanded, stored, status, legs = _timed_search(
             w.arrays, self.arrays, self.goal_links, self.edges, query, self.effort_cache()
         )
