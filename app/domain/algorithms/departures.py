@@ -168,8 +168,9 @@ def run_pool(
 
 
 def prepare(planner: TimedPlanner, request: SweepRequest) -> None:
-    """What every departure's search shares, made once before the planner goes to the workers: the deadline's
-    time-to-go bound."""
+    """What every departure's search shares, made once before the planner goes to the workers: the A* bound on
+    the effort left and the deadline's time-to-go bound."""
+    planner.effort_to_go()
     if request.arrive_by is not None:
         planner.time_to_go()
 
