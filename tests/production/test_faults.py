@@ -74,7 +74,9 @@ def test_postgres_outage_answers_503_then_recovers(cluster: Cluster, postgres: P
     cluster.start_worker()
     with httpx.Client(base_url=cluster.url, timeout=30) as client:
         field_id = unique_field(client, 6.3)
-        ids = [submit(client, field_id, seed, 8000)["id"] for seed in range(4)]
+        # 20,000 episodes train for about 5 s: 8,000 trained in 1.9 s, and on a loaded machine the first job had
+        # finished before a poll saw its progress (its progress is visible only while it trains).
+        ids = [submit(client, field_id, seed, 20_000)["id"] for seed in range(4)]
         wait_for_job(client, ids[0], {"running"}, timeout=60, check=lambda j: j["progress"]["episodes_done"] > 0)
         postgres.stop()
         try:
