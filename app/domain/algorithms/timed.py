@@ -17,7 +17,7 @@ search over (x, y, t) states (tests); a tolerance of one cell's crossing time al
 
 A vessel that chooses its speed tries every edge at every speed whose through-water need stays within
 its limit (labels differ in time, the front keeps them); ``arrive_by`` bounds the search itself (a label
-goes once its time plus ``_time_to_go``, the shortest free lattice path left at the top speed, passes it),
+goes once its time plus ``_to_goal``'s time bound, the shortest free lattice path left at the top speed, passes it),
 and a deadline that cannot be met is answered with the earliest arrival (the same search ordered by time).
 """
 
@@ -73,9 +73,9 @@ class Query(NamedTuple):
     t_dep: float
     deadline: float
     to_go: np.ndarray
-    """``_time_to_go`` per node (s): read only with a deadline (may be empty without)."""
+    """``_to_goal``'s time bound per node (s): read only with a deadline (may be empty without)."""
     effort_to_go: np.ndarray
-    """``_effort_to_go`` per node (m^2/s, a lower bound on the effort left): labels are ordered by their effort plus
+    """``_to_goal``'s effort bound per node (m^2/s, a lower bound on the effort left): labels are ordered by their effort plus
     it (A*; zeros: by effort alone). Not read by an earliest-arrival search."""
     by_time: bool
     """Labels ordered by arrival time instead of effort: the earliest arrival (its "effort" is that time)."""
@@ -135,69 +135,6 @@ def _grow(a, n):  # type: ignore[no-untyped-def]
     return out
 
 
-@njit(cache=True, nogil=True)
-def _time_to_go(w, lat, goal, edges):  # type: ignore[no-untyped-def]
-    """Seconds from each lattice node to the goal along the shortest free lattice path at the vessel's top speed
-    (inf where none): a backward Dijkstra on ground metres, over the same edges (and collision cache) as the search.
-
-    A lower bound on any route's time left that is exact where the fastest route is feasible: a looser one (the
-    straight line over the frame's largest scale) let labels that cannot make a deadline crowd out, at a node's
-    front, the ones that could."""
-    x0, y0, h, nx, ny, offsets, free, coll_spacing = lat
-    goal_x, goal_y, near_goal = goal
-    n_speeds = int(w.params[k.P_N_SPEEDS])
-    top = 0.0
-    for si in range(n_speeds):
-        top = max(top, w.dirs[si * k.N_DIRS, 2])
-    n_off = offsets.shape[0]
-    dist = np.full(nx * ny, np.inf)
-    hk = np.empty(nx * ny * 4 + 16)
-    hv = np.empty(nx * ny * 4 + 16, dtype=np.int64)
-    size = 0
-    for n in range(nx * ny):
-        if near_goal[n]:
-            x = x0 + (n % nx) * h
-            y = y0 + (n // nx) * h
-            dist[n] = k.ground_length(w, y, goal_y, math.hypot(goal_x - x, goal_y - y)) / top
-            if size >= hk.shape[0]:
-                hk = _grow(hk, 2 * size)
-                hv = _grow(hv, 2 * size)
-            size = _heap_push(hk, hv, size, dist[n], n)
-    while size > 0:
-        d, v, size = _heap_pop(hk, hv, size)
-        if d > dist[v]:
-            continue
-        vi = v % nx
-        vj = v // nx
-        vx = x0 + vi * h
-        vy = y0 + vj * h
-        for o in range(n_off):
-            ui = vi - offsets[o, 0]
-            uj = vj - offsets[o, 1]
-            if ui < 0 or uj < 0 or ui >= nx or uj >= ny:
-                continue
-            u = uj * nx + ui
-            if not free[u]:
-                continue
-            length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
-            uy = y0 + uj * h
-            du = d + k.ground_length(w, uy, vy, length) / top
-            if du >= dist[u]:
-                continue
-            e = u * n_off + o
-            if edges[e] == EDGE_UNKNOWN:
-                n_samples = max(1, math.ceil(length / coll_spacing))
-                edges[e] = EDGE_BLOCKED if k.segment_blocked(w, x0 + ui * h, uy, vx, vy, n_samples) else EDGE_FREE
-            if edges[e] == EDGE_BLOCKED:
-                continue
-            dist[u] = du
-            if size >= hk.shape[0]:
-                hk = _grow(hk, 2 * size)
-                hv = _grow(hv, 2 * size)
-            size = _heap_push(hk, hv, size, du, u)
-    return dist
-
-
 @njit(cache=True, nogil=True, fastmath=True, inline="always")
 def _leg_floor(w, peak, x0, y0, x1, y1):  # type: ignore[no-untyped-def]
     """A lower bound on ``k.feasible_effort`` of a straight leg at any departure and any of the vessel's speeds.
@@ -228,15 +165,32 @@ def _leg_floor(w, peak, x0, y0, x1, y1):  # type: ignore[no-untyped-def]
     return best
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _leg_to_goal(w, by_effort, top, peak, x0, y0, x1, y1, length):  # type: ignore[no-untyped-def]
+    """One leg's cost in ``_to_goal`` (``length`` frame m): ``_leg_floor`` or its seconds at the top speed ``top``."""
+    if by_effort:
+        return _leg_floor(w, peak, x0, y0, x1, y1)
+    return k.ground_length(w, y0, y1, length) / top
+
+
 @njit(cache=True, nogil=True)
-def _effort_to_go(w, lat, goal, edges, peak, along):  # type: ignore[no-untyped-def]
-    """A lower bound (m^2/s) on the effort from each lattice node to the goal, for any departure: a backward Dijkstra
-    over the search's free edges (and collision cache) costed by ``_leg_floor``, with ``along[o]`` its ``peak`` for
-    the edges of offset ``o`` and ``peak`` (the largest flow speed) for the goal legs. The search's A* heuristic: it is consistent (each edge's floor is at most its
-    effort at any time), so the first goal label popped is still the least effort; it only spares the labels that
-    could not beat it. inf where the goal is out of reach."""
+def _to_goal(w, lat, goal, edges, by_effort, peak, along):  # type: ignore[no-untyped-def]
+    """A lower bound from each lattice node to the goal on what any route still costs (inf where the goal is out of
+    reach): a backward Dijkstra over the search's free edges (and collision cache), shared by every search of a planner.
+
+    ``by_effort`` False: seconds along the shortest free lattice path at the vessel's top speed, the deadline's
+    bound on the time left (exact where the fastest route is feasible: a looser one, the straight line over the
+    frame's largest scale, let labels that cannot make a deadline crowd out, at a node's front, the ones that could).
+
+    ``by_effort`` True: effort (m^2/s), each edge costed by ``_leg_floor`` with ``along[o]`` its ``peak`` for the edges
+    of offset ``o`` and ``peak`` (the largest flow speed) for the goal legs: the search's A* bound. It is
+    consistent (an edge's floor is at most its effort at any time), so the first goal label popped is still the
+    least effort; it only spares the labels that could not beat it."""
     x0, y0, h, nx, ny, offsets, free, coll_spacing = lat
     goal_x, goal_y, near_goal = goal
+    top = 0.0
+    for si in range(int(w.params[k.P_N_SPEEDS])):
+        top = max(top, w.dirs[si * k.N_DIRS, 2])
     n_off = offsets.shape[0]
     dist = np.full(nx * ny, np.inf)
     hk = np.empty(nx * ny * 4 + 16)
@@ -244,7 +198,9 @@ def _effort_to_go(w, lat, goal, edges, peak, along):  # type: ignore[no-untyped-
     size = 0
     for n in range(nx * ny):
         if near_goal[n]:
-            dist[n] = _leg_floor(w, peak, x0 + (n % nx) * h, y0 + (n // nx) * h, goal_x, goal_y)
+            x = x0 + (n % nx) * h
+            y = y0 + (n // nx) * h
+            dist[n] = _leg_to_goal(w, by_effort, top, peak, x, y, goal_x, goal_y, math.hypot(goal_x - x, goal_y - y))
             if size >= hk.shape[0]:
                 hk = _grow(hk, 2 * size)
                 hv = _grow(hv, 2 * size)
@@ -267,12 +223,12 @@ def _effort_to_go(w, lat, goal, edges, peak, along):  # type: ignore[no-untyped-
                 continue
             ux = x0 + ui * h
             uy = y0 + uj * h
-            du = d + _leg_floor(w, along[o], ux, uy, vx, vy)
+            length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
+            du = d + _leg_to_goal(w, by_effort, top, along[o], ux, uy, vx, vy, length)
             if du >= dist[u]:
                 continue
             e = u * n_off + o
             if edges[e] == EDGE_UNKNOWN:
-                length = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
                 n_samples = max(1, math.ceil(length / coll_spacing))
                 edges[e] = EDGE_BLOCKED if k.segment_blocked(w, ux, uy, vx, vy, n_samples) else EDGE_FREE
             if edges[e] == EDGE_BLOCKED:
@@ -384,7 +340,7 @@ def _edge_effort(w, cache, slot, x0, y0, x1, y1, t0, speed):  # type: ignore[no-
 def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def]
     """Forward search of ``q`` (a ``Query``) on ``lat`` (``LatticeArrays``), each edge at each of the vessel's speeds whose
     through-water need stays within its limit (``k.feasible_effort``); no label arrives after ``deadline``
-    (a label is dropped when its time plus ``to_go`` at its node, ``_time_to_go``'s lower bound on the time left,
+    (a label is dropped when its time plus ``to_go`` at its node, ``_to_goal``'s time bound's lower bound on the time left,
     passes it).
 
     Returns (chain of lattice nodes from the entry to the last node before the goal, effort,
@@ -638,7 +594,7 @@ class TimedPlanner:
         return self._cache
 
     def effort_to_go(self) -> FloatArray:
-        """``_effort_to_go`` per node (m^2/s), computed on the first search and shared by every later one (all
+        """``_to_goal``'s effort bound per node (m^2/s), computed on the first search and shared by every later one (all
         departures and starts: work a sweep shares); zeros (no heuristic: plain effort order) on analytic fields,
         whose flow has no grid to bound it on."""
         if self._floor is None:
@@ -649,15 +605,16 @@ class TimedPlanner:
                 off = self.arrays.offsets.astype(np.float64)
                 heading = off / np.hypot(off[:, 0], off[:, 1])[:, None]  # the frame is conformal: its directions are true
                 along = np.stack([(hx * u + hy * v).max(axis=0) for hx, hy in heading])
-                self._floor = _effort_to_go(a, self.arrays, self.goal_links, self.edges, peak, np.ascontiguousarray(along))
+                self._floor = _to_goal(a, self.arrays, self.goal_links, self.edges, True, peak, np.ascontiguousarray(along))
             else:
                 self._floor = np.zeros(self.nx * self.ny)
         return self._floor
 
     def time_to_go(self) -> FloatArray:
-        """``_time_to_go`` per node (s), computed on the first deadline and shared by every later search."""
+        """``_to_goal``'s time bound per node (s), computed on the first deadline and shared by every later search."""
         if self._to_go is None:
-            self._to_go = _time_to_go(self.world.arrays, self.arrays, self.goal_links, self.edges)
+            none = np.zeros((1, 1))  # no flow bound: the time bound reads none
+            self._to_go = _to_goal(self.world.arrays, self.arrays, self.goal_links, self.edges, False, none, none[None])
         return self._to_go
 
     def route(
