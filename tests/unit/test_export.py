@@ -18,7 +18,7 @@ from app.domain.fields.gridded import GriddedField
 from app.domain.fields.projection import GeoFrame
 from app.domain.navigation.paths import PathResult
 from app.domain.navigation.vessel import Vessel
-from app.domain.navigation.world import World
+from app.domain.navigation.world import Legs, World
 from app.domain.routes import Route, build_routes
 
 POSITION = {"type": "array", "minItems": 2, "maxItems": 3, "items": {"type": "number"}}
@@ -64,9 +64,10 @@ def _path(points: list[list[float]], lonlat: list[list[float]] | None = None, ra
     pts = np.array(points, dtype=np.float64)
     steps = len(points) - 1
     departure = 1_709_287_200.0 if lonlat is not None else 0.0
-    path = PathResult((pts[0, 0], pts[0, 1]), True, steps, 7.5 * steps, 3.0 * steps, 3.0 * steps, pts, ratio, departure=departure)
+    legs = Legs(np.full(steps, 7.5), np.arange(steps + 1, dtype=np.float64) * 3.0, np.zeros(steps))
+    path = PathResult((pts[0, 0], pts[0, 1]), True, steps, 7.5 * steps, 3.0 * steps, 3.0 * steps, pts, ratio, departure=departure, legs=legs)
     ll = None if lonlat is None else np.array(lonlat, dtype=np.float64)
-    return Route(path, np.full(steps, 7.5), np.arange(steps + 1, dtype=np.float64) * 3.0, 0.0, None, ll, None if ll is None else ll[0])
+    return Route(path, 0.0, None, ll, None if ll is None else ll[0])
 
 
 METRIC = [_path([[10, 20], [12.5, 21.7], [15, 23]]), _path([[80, 10], [82, 12]], ratio=None)]

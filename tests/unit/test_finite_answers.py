@@ -11,6 +11,7 @@ from fastapi.exceptions import RequestValidationError
 from app.api.export import non_finite, route_document
 from app.domain.export import RouteFormat
 from app.domain.navigation.paths import PathResult
+from app.domain.navigation.world import Legs
 from app.domain.routes import Route
 
 
@@ -23,8 +24,9 @@ def route(effort: float = 1.5, point: float = 2.0) -> dict[str, object]:
 
 def route_value(effort: float = 1.5) -> Route:
     """A route value whose effort overflowed (as ``build_route`` would hold it)."""
-    path = PathResult((0.0, 0.0), True, 1, effort, 1.0, 2.0, np.array([[0.0, 0.0], [2.0, 0.0]]), 1.0)
-    return Route(path, np.array([effort]), np.array([0.0, 1.0]), 0.0, None, None, None)
+    legs = Legs(np.array([effort]), np.array([0.0, 1.0]), np.array([0.0]))
+    path = PathResult((0.0, 0.0), True, 1, effort, 1.0, 2.0, np.array([[0.0, 0.0], [2.0, 0.0]]), 1.0, legs=legs)
+    return Route(path, 0.0, None, None, None)
 
 
 def test_non_finite_names_the_first_bad_number() -> None:

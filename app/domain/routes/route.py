@@ -74,13 +74,10 @@ def _distance_text(metres: float, geographic: bool) -> str:
 
 @dataclass(frozen=True)
 class Route:
-    """A finished route: ``path`` (totals and points, m) and what ``build_route`` derived from it once."""
+    """A finished route: ``path`` (totals, points in m, and the legs its maker computed) and what ``build_route``
+    derived from it once."""
 
     path: PathResult
-    step_effort: FloatArray
-    """m^2/s, one per leg (k - 1,); they sum to ``path.effort``."""
-    point_time: FloatArray
-    """s after departure at each point (k,), the clock ``step_effort`` ran on."""
     distance_to_goal: float
     """Ground m from the last point to the goal."""
     reason: str | None
@@ -98,6 +95,18 @@ class Route:
     @property
     def points(self) -> FloatArray:
         return np.asarray(self.path.points, dtype=np.float64).reshape(-1, 2)
+
+    @property
+    def step_effort(self) -> FloatArray:
+        """m^2/s, one per leg (k - 1,): the maker's ``legs.effort``; they sum to ``path.effort``."""
+        assert self.path.legs is not None  # build_route refuses a path without them
+        return self.path.legs.effort
+
+    @property
+    def point_time(self) -> FloatArray:
+        """s after departure at each point (k,): the maker's ``legs.time``, the clock ``step_effort`` ran on."""
+        assert self.path.legs is not None
+        return self.path.legs.time
 
     @property
     def geographic(self) -> bool:
@@ -167,8 +176,6 @@ def build_route(path: PathResult, world: World, planned: bool = False, strategy:
         path.max_through_water_speed = legs.max_need
     return Route(
         path=path,
-        step_effort=legs.effort,
-        point_time=legs.time,
         distance_to_goal=to_goal,
         reason=reason,
         lonlat=lonlat,
