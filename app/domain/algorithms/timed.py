@@ -272,14 +272,7 @@ def _interval(times, t0, duration):  # type: ignore[no-untyped-def]
         return n - 1
     if first < times[0]:
         return _SPLIT
-    lo = 0
-    hi = n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if times[mid] <= first:
-            lo = mid
-        else:
-            hi = mid
+    lo = k.time_bracket(times, first)[0]  # times[lo] <= first < times[lo + 1]
     return lo if last < times[lo + 1] else _SPLIT
 
 
