@@ -87,21 +87,23 @@ class Query(NamedTuple):
     """``CancelFlag.flag``: the search stops once ``cancel[0]`` is set."""
 
 
-# --- a binary min-heap of (effort, label) pairs: labels are many per node, so no decrease-key ---
+# --- a 4-ary min-heap of (effort, label) pairs: labels are many per node, so no decrease-key. Four children a
+# node halve the depth of a binary heap, and a hole moves down (or up) instead of swapping pairs: a sweep's
+# searches push and pop most of their 0.2-1M labels, and this is most of their time. ---
 
 
 @njit(cache=True, nogil=True)
 def _heap_push(hk, hv, size, key, val):  # type: ignore[no-untyped-def]
     i = size
+    while i > 0:
+        p = (i - 1) >> 2
+        if hk[p] <= key:
+            break
+        hk[i] = hk[p]
+        hv[i] = hv[p]
+        i = p
     hk[i] = key
     hv[i] = val
-    while i > 0:
-        p = (i - 1) >> 1
-        if hk[p] <= hk[i]:
-            break
-        hk[p], hk[i] = hk[i], hk[p]
-        hv[p], hv[i] = hv[i], hv[p]
-        i = p
     return size + 1
 
 
@@ -110,21 +112,27 @@ def _heap_pop(hk, hv, size):  # type: ignore[no-untyped-def]
     key = hk[0]
     val = hv[0]
     size -= 1
-    hk[0] = hk[size]
-    hv[0] = hv[size]
+    last_k = hk[size]
+    last_v = hv[size]
     i = 0
     while True:
-        left = 2 * i + 1
-        if left >= size:
+        c = 4 * i + 1
+        if c >= size:
             break
-        c = left
-        if left + 1 < size and hk[left + 1] < hk[left]:
-            c = left + 1
-        if hk[i] <= hk[c]:
+        end = min(c + 4, size)
+        m = c
+        mk = hk[c]
+        for j in range(c + 1, end):
+            if hk[j] < mk:
+                m = j
+                mk = hk[j]
+        if last_k <= mk:
             break
-        hk[c], hk[i] = hk[i], hk[c]
-        hv[c], hv[i] = hv[i], hv[c]
-        i = c
+        hk[i] = mk
+        hv[i] = hv[m]
+        i = m
+    hk[i] = last_k
+    hv[i] = last_v
     return key, val, size
 
 
