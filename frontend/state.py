@@ -11,8 +11,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from frontend import charts, colors, formats, mapframe, tables
 from frontend import timeline as tl
 from frontend.client import JSON, ApiError, FlowRouteClient
@@ -22,10 +20,6 @@ GRID_CACHE = 8
 """Grids kept per shown time: scrubbing back and forth over the snapshots costs no new request."""
 SHORT_NAMES = {"qlearning": "Q", "sarsa": "SARSA", "dqn": "DQN", "dueling_dqn": "Duel", "pqn": "PQN"}
 PAPER_START_FRACTIONS = ((10 / 120, 20 / 100), (12 / 120, 80 / 100), (20 / 120, 85 / 100), (80 / 120, 10 / 100))
-PROBE_CELLS = 24
-CHANGE_TOLERANCE = 1e-3
-"""A field listed with one time changes in time when its flow, sampled on a ``PROBE_CELLS`` lattice at its time and
-across ``timeline.analytic_span``, moves by more than this fraction of its V_fm anywhere (the API rounds to 1e-6 m/s)."""
 
 
 def default_starts(field: JSON) -> list[Start]:
@@ -131,7 +125,8 @@ class ViewerState:
         self.departure: float | None = None
         """When routes leave, field seconds; None: the API's default, the field's first time."""
         self.changes_in_time = False
-        """Whether the field's flow changes in time: several snapshots, or an analytic field that drifts."""
+        """Whether the field's flow changes in time (the API's ``time_varying``): several snapshots, or an analytic
+        field that drifts (listed with its one reference time)."""
         self._grids: dict[float, mapframe.FieldGrid] = {}
 
     # --- fields ------------------------------------------------------------------------
@@ -168,27 +163,11 @@ class ViewerState:
         self.starts = default_starts(field)
         self.routes, self.planner_routes = {}, []
         self.jobs, self.selections, self.selected = [], {}, ""
-        self.changes_in_time = len(field.get("times") or []) > 1 or self._changes_in_time(field)
+        self.changes_in_time = bool(field.get("time_varying"))
         self.axis = tl.TimeAxis.of_field(field, self.geographic_field, changes_in_time=self.changes_in_time)
         self.time = self.axis.first if self.axis else None
         self.departure = None
         self._grids = {} if self.time is None else {self.time: self.grid}
-
-    def _changes_in_time(self, field: JSON) -> bool:
-        """Whether a field listed with one time still changes in time (drifting Lamb vortices: the API lists only
-        their reference time and says nothing of the drift). Its flow is compared, on a coarse lattice, at that
-        time and half and all of ``timeline.analytic_span`` later; a static gridded field holds its snapshot there."""
-        geographic = field.get("geo") is not None
-        times = field.get("times") or [0.0]
-        first, span = tl.to_seconds(times[0]), tl.analytic_span(field["bounds"])
-        nx, ny = mapframe.grid_request_shape(field["bounds"], PROBE_CELLS)
-        grids = [self.api.grid(field["id"], nx, ny, tl.to_api(first + f * span, geographic)) for f in (0.0, 0.5, 1.0)]
-        tolerance = CHANGE_TOLERANCE * max(float(field["v_fm"]), 1e-9)
-        for later in grids[1:]:
-            moved = np.hypot(later.u - grids[0].u, later.v - grids[0].v)
-            if np.any(moved[np.isfinite(moved)] > tolerance):
-                return True
-        return False
 
     # --- time --------------------------------------------------------------------------
 

@@ -84,6 +84,10 @@ class FieldPublic(BaseModel):
     v_fm: float = Field(description="Largest flow speed over the workspace, m/s.")
     geo: GeoOut | None = Field(description="The projection's origin on geographic fields (null on analytic ones).")
     times: list[str | float] = Field(default_factory=list, description="The field's snapshot times: ISO on geographic fields, s on metric ones")
+    time_varying: bool = Field(
+        description="Whether the flow changes with time: a gridded field with several snapshots, or analytic vortices that drift "
+        "(listed with the one time t = 0, yet moving); false for a single snapshot or still vortices, which hold at every time."
+    )
     bbox: list[float] | None = Field(default=None, description="Geographic fields: [lon_min, lat_min, lon_max, lat_max] degrees.")
     time: str | None = Field(default=None, description="Geographic fields: the snapshot's time (ISO-8601 UTC), when known.")
     starts: list[Point] | None = Field(default=None, description="The field's default starts, [[x, y], ...] m.")

@@ -21,7 +21,7 @@ from app.services import heap
 from app.services.cache import BuildOnceLRU
 from app.services.errors import NotFound
 from app.services.limits import check_field_samples
-from app.services.sources import PreparedField, default_grid_shape, geo_frame, load_flow, spec_source
+from app.services.sources import PreparedField, SpecSource, default_grid_shape, geo_frame, get_source, load_flow, spec_source
 from app.settings import Settings
 from app.storage.blobs import get_blob, put_blob
 from app.storage.models import FieldRecord
@@ -96,7 +96,12 @@ def store_field(
     v_fm = max_flow_speed(flow)
     check_flow_speed(prepared.source, v_fm)
     starts = request.get("starts")
-    spec = {**prepared.spec, "times": field_times(flow), **({"starts": [list(map(float, s)) for s in starts]} if starts else {})}
+    spec = {
+        **prepared.spec,
+        "times": field_times(flow),
+        "time_varying": not flow.is_static,
+        **({"starts": [list(map(float, s)) for s in starts]} if starts else {}),
+    }
     with write(session):
         existing = find_field(session, prepared.spec_hash)
         if existing is not None:
@@ -171,6 +176,19 @@ def field_times(flow: FlowField) -> list[str | float]:
     return [format_time(float(t), geo_frame(flow) is not None) for t in times]
 
 
+def time_varying(record: FieldRecord) -> bool:
+    """Whether the field's flow changes with time: the domain's ``not flow.is_static`` (several snapshots, or
+    drifting vortices), kept in the stored spec when the field was made. A field stored before the spec kept it
+    asks its analytic flow, built from the spec alone at once; a gridded one's stored ``times`` are its flow's
+    snapshots, and a single snapshot holds at every time (``GriddedField.is_static``)."""
+    stored = record.spec.get("time_varying")
+    if stored is not None:
+        return bool(stored)
+    if isinstance(get_source(record.source), SpecSource):
+        return not load_flow(record.spec, None).is_static
+    return len(record.spec.get("times", [])) > 1
+
+
 def field_public(record: FieldRecord) -> dict[str, Any]:
     """The stored field as users meet it: metres for the core, and lon/lat (bbox, time, starts) on geographic fields."""
     starts = record.spec.get("starts")
@@ -188,6 +206,7 @@ def field_public(record: FieldRecord) -> dict[str, Any]:
         "v_fm": record.v_fm,
         "geo": record.geo,
         "times": record.spec.get("times", []),
+        "time_varying": time_varying(record),
         "bbox": record.spec.get("bbox") if geographic else None,
         "time": record.spec.get("time") if geographic else None,
         "starts": starts,

@@ -9,6 +9,7 @@ each backend with only ``copernicusmarine.open_dataset`` replaced (see test_real
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -18,8 +19,9 @@ import numpy as np
 import pytest
 
 from app.domain.algorithms.policy import NetworkPolicy, policy_from_bytes
+from tests.conftest import SCENARIOS
 from tests.integration.conftest import wait_for_job
-from tests.integration.real_fields import BOX, currents_file, in_process_server
+from tests.integration.real_fields import BOX, currents_file, in_process_server, upload
 from tests.unit.test_cmems_fetch import FakeToolbox
 
 GLORYS = Path(__file__).resolve().parents[3] / "shared" / "data" / "cmems_mod_glo_phy_my_0.083_P1D-m_1651537454695.nc"
@@ -82,6 +84,34 @@ def test_a_drifting_lamb_field_over_http(client: httpx.Client) -> None:
         assert path["reached"] and path["departure"] == departure and path["beyond_data_s"] == 0
         efforts.append(path["effort"])
     assert abs(efforts[0] - efforts[1]) > 0.01 * efforts[0]
+
+
+def test_the_field_says_whether_its_flow_changes_in_time(client: httpx.Client, tmp_path: Path) -> None:
+    """``time_varying``: drifting vortices list one time (t = 0) yet move; a window of snapshots changes; still
+    vortices and a single snapshot hold at every time. The read and the list say what the create said."""
+
+    def lamb(scenario: str) -> httpx.Response:
+        spec = json.loads((SCENARIOS / scenario).read_text())
+        return client.post("/v1/fields", json={"source": "lamb", "bounds": spec["bounds"], "vortices": spec["vortices"]})
+
+    data = currents_file(tmp_path / "three-hours.nc").read_bytes()
+    window = {"time": "", "time_start": "2024-03-01T10:00:00Z", "time_end": "2024-03-01T12:00:00Z"}
+    created = {
+        "static lamb": (lamb("paper-exp1.json"), False),
+        "drifting vortices": (lamb("drifting-vortices.json"), True),
+        "gridded window": (upload(client, data, **window), True),
+        "gridded snapshot": (upload(client, data), False),
+    }
+    listed: dict[str, Any] = {}
+    while page := client.get("/v1/fields", params={"limit": 500, "offset": len(listed)}).json()["items"]:  # and other tests' fields
+        listed.update((f["id"], f) for f in page)
+    for name, (response, changes) in created.items():
+        assert response.status_code in (200, 201), (name, response.text)
+        field = response.json()
+        assert field["time_varying"] is changes, (name, field)
+        assert len(field["times"]) == (3 if name == "gridded window" else 1), (name, field["times"])
+        assert client.get(f"/v1/fields/{field['id']}").json()["time_varying"] is changes, name
+        assert listed[field["id"]]["time_varying"] is changes, name
 
 
 def test_dqn_job_on_a_drifting_field_routes_at_departures_against_a_chosen_reference(client: httpx.Client) -> None:

@@ -206,7 +206,7 @@ def test_a_drifting_analytic_field_gets_a_time_axis_and_its_flow_moves_with_it(a
     body = {**lamb_field(2.5), "name": "state-drift"}
     body["vortices"] = [{**body["vortices"][0], "drift": [0.2, 0.0]}]
     drifting = create(client, body)
-    assert drifting["times"] == [0.0]
+    assert drifting["times"] == [0.0] and drifting["time_varying"] is True  # the API says it moves
     state = ViewerState(api)
     state.set_fields(api.fields())
     state.select_field(next(f for f in state.fields if f["id"] == drifting["id"]))
@@ -227,5 +227,6 @@ def test_a_drifting_analytic_field_gets_a_time_axis_and_its_flow_moves_with_it(a
     assert centre_x() == pytest.approx(30.0 + 0.2 * 120.0, abs=1.0)  # the closed form's centre, x + u t
     # The same field without drift does not change in time: no axis, no slider.
     static = create(client, lamb_field(2.5))
+    assert static["time_varying"] is False
     state.select_field(static)
     assert not state.changes_in_time and state.axis is None and not state.set_time(120.0)
