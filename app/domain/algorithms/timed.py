@@ -368,13 +368,16 @@ def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def
     pend_t = np.full(n_nodes, np.inf)
     early_e = np.full(n_nodes, np.inf)
     early_t = np.full(n_nodes, np.inf)
-    # Ground metres of each offset's edge from each row: the ground_length each relaxation used to compute.
+    # Seconds each offset's edge takes from each row at each speed: the ground_length and the division each
+    # relaxation used to compute.
     lengths = np.empty(n_off)
-    glen_of = np.empty((ny, n_off))
+    secs_of = np.empty((ny, n_off, n_speeds))
     for o in range(n_off):
         lengths[o] = h * math.sqrt(offsets[o, 0] ** 2 + offsets[o, 1] ** 2)
         for j in range(ny):
-            glen_of[j, o] = k.ground_length(w, y0 + j * h, y0 + (j + offsets[o, 1]) * h, lengths[o])
+            glen = k.ground_length(w, y0 + j * h, y0 + (j + offsets[o, 1]) * h, lengths[o])
+            for si in range(n_speeds):
+                secs_of[j, o, si] = glen / w.dirs[si * k.N_DIRS, 2]
     cap = min(1 << 16, max_labels)
     l_node = np.empty(cap, dtype=np.int64)
     l_time = np.empty(cap)
@@ -495,11 +498,10 @@ def _timed_search(w, lat, goal, edges, q, cache):  # type: ignore[no-untyped-def
             if not free[v]:
                 continue
             vy = y0 + vj * h
-            glen = glen_of[uj, o]
             left = to_go[v] if bounded else 0.0
             for si in range(n_speeds):
                 sp = w.dirs[si * k.N_DIRS, 2]
-                tv = tu + glen / sp
+                tv = tu + secs_of[uj, o, si]
                 if tv >= earliest[v] - tol or count[v] >= front:
                     continue
                 if bounded and tv + left > deadline:
