@@ -103,6 +103,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--departures", type=int, default=11, help="departures in the window, one a day from the data's first time")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--rounds", type=int, default=3, help="rounds of (one departure, the sweep on the pool) back to back: the ratio is their median"
+    )
     parser.add_argument("--days", type=int, default=30)
     parser.add_argument("--skip-glorys", action="store_true", help="skip the native-grid rows on ../shared/data's GLORYS file")
     parser.add_argument(
@@ -127,16 +130,21 @@ def main() -> None:
         return run_sequential(planner, check_sweep(planner, scenario.starts, (t0, t0), DAY))
 
     load_before = os.getloadavg()[0]
-    _, one_s, one_cpu = timed(one)
     direct = TimedConfig(effort_cache_bytes=0)
     _, direct_s, direct_cpu = timed(lambda: one(direct))
     planner = TimedPlanner(world)
     request = check_sweep(planner, scenario.starts, window, DAY)
     routes, seq_s, seq_cpu = timed(lambda: run_sequential(TimedPlanner(world), request))
-    par_routes, par_s, par_cpu = timed(lambda: run_pool(TimedPlanner(world), request, args.workers))
-    _, again_s, again_cpu = timed(one)  # the baseline before and after the sweeps: the shared machine's load moves
+    # The shared machine's speed moves by tens of percent within a minute: each round times one departure and
+    # the sweep back to back, and the target reads the median of the rounds' ratios.
+    rounds = []
+    for _ in range(args.rounds):
+        _, r_one_s, r_one_cpu = timed(one)
+        par_routes, r_par_s, r_par_cpu = timed(lambda: run_pool(TimedPlanner(world), request, args.workers))
+        rounds.append((r_par_s / r_one_s, r_one_s, r_one_cpu, r_par_s, r_par_cpu))
+    ratio, one_s, one_cpu, par_s, par_cpu = sorted(rounds)[len(rounds) // 2]
+    seq_ratio = seq_s / min(r[1] for r in rounds)
     _, again_direct_s, again_direct_cpu = timed(lambda: one(direct))
-    one_s, one_cpu = min(one_s, again_s), min(one_cpu, again_cpu)
     direct_s, direct_cpu = min(direct_s, again_direct_s), min(direct_cpu, again_direct_cpu)
     load_after = os.getloadavg()[0]
     same = all(a.effort == b.effort for ra, rb in zip(routes, par_routes, strict=True) for a, b in zip(ra, rb, strict=True))
@@ -158,7 +166,7 @@ def main() -> None:
     print("| sweep | routes | seconds | x one departure | CPU s (all processes) | x one departure's CPU | target |")
     print("|---|---|---|---|---|---|---|")
     print(
-        f"| one departure ({len(scenario.starts)} starts, lattice built; the faster of two runs) | {len(scenario.starts)} "
+        f"| one departure ({len(scenario.starts)} starts, lattice built; the median round's) | {len(scenario.starts)} "
         f"| {one_s:.1f} | 1.0 | {one_cpu:.1f} | 1.0 | |"
     )
     print(
@@ -166,18 +174,20 @@ def main() -> None:
         f"| {direct_s:.1f} | {direct_s / one_s:.2f} | {direct_cpu:.1f} | {direct_cpu / one_cpu:.2f} | |"
     )
     print(
-        f"| {len(request.departures)} departures, sequential | {n} | {seq_s:.1f} | {seq_s / one_s:.2f} | {seq_cpu:.1f} | {seq_cpu / one_cpu:.2f} | |"
+        f"| {len(request.departures)} departures, sequential (against the fastest round's one departure) | {n} | {seq_s:.1f} "
+        f"| {seq_ratio:.2f} | {seq_cpu:.1f} | {seq_cpu / min(r[2] for r in rounds):.2f} | |"
     )
     if direct_routes is not None:
         print(
             f"| {len(request.departures)} departures, sequential, edge efforts computed directly | {n} | {direct_seq_s:.1f} "
             f"| {direct_seq_s / one_s:.2f} | {direct_seq_cpu:.1f} | {direct_seq_cpu / one_cpu:.2f} | |"
         )
-    ok = "met" if par_s <= 4 * one_s else "MISSED"
+    ok = "met" if ratio <= 4 else "MISSED"
     print(
-        f"| {len(request.departures)} departures, {args.workers} processes | {n} | {par_s:.1f} | {par_s / one_s:.2f} "
-        f"| {par_cpu:.1f} | {par_cpu / args.workers / one_cpu:.2f} per process | <= 4 ({ok}) |"
+        f"| {len(request.departures)} departures, {args.workers} processes (the median of {len(rounds)} rounds) | {n} | {par_s:.1f} "
+        f"| {ratio:.2f} | {par_cpu:.1f} | {par_cpu / args.workers / one_cpu:.2f} per process | <= 4 ({ok}) |"
     )
+    print("\nRounds (one departure s, the sweep s, ratio): " + "; ".join(f"{r[1]:.1f}, {r[3]:.1f}, {r[0]:.2f}" for r in rounds))
     print(f"\nParallel routes identical to sequential: {same}")
     if direct_routes is not None:
         pairs = [(a, b) for ra, rb in zip(routes, direct_routes, strict=True) for a, b in zip(ra, rb, strict=True)]

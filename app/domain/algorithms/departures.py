@@ -155,16 +155,30 @@ def run_pool(
     prepare(planner, request)
     with ProcessPoolExecutor(n, mp_context=get_context(start_method), initializer=_install, initargs=(planner,)) as pool:
         # One task per (departure, start): searches differ in length, and 11 departures on 2 workers left one idle
-        # for most of a departure at the end.
-        futures = [
-            pool.submit(_pool_task, request.starts[i : i + 1], d, request.arrive_by) for d in request.departures for i in range(n_starts)
-        ]
-        while wait(futures, timeout=0.2).not_done:
+        # for most of a departure at the end; the longest starts' go first, so the short ones fill the end.
+        futures = {
+            (j, i): pool.submit(_pool_task, request.starts[i : i + 1], d, request.arrive_by)
+            for i in longest_first(planner, request.starts)
+            for j, d in enumerate(request.departures)
+        }
+        while wait(futures.values(), timeout=0.2).not_done:
             if cancel is not None and cancel.is_set:
                 pool.shutdown(wait=False, cancel_futures=True)
                 cancel.check()
-        flat = [f.result()[0] for f in futures]
-        return [flat[j * n_starts : (j + 1) * n_starts] for j in range(len(request.departures))]
+        return [[futures[j, i].result()[0] for i in range(n_starts)] for j in range(len(request.departures))]
+
+
+def longest_first(planner: TimedPlanner, starts: FloatArray) -> list[int]:
+    """The starts' indices, the longest search first by its A* bound on the effort left at the start's lattice
+    node (then the distance to the goal: the bound is zero on analytic fields)."""
+    floor = planner.effort_to_go()
+    a = planner.arrays
+    i = np.clip(np.rint((starts[:, 0] - a.x0) / a.h).astype(np.int64), 0, a.nx - 1)
+    j = np.clip(np.rint((starts[:, 1] - a.y0) / a.h).astype(np.int64), 0, a.ny - 1)
+    bound = floor[j * a.nx + i]
+    bound = np.where(np.isfinite(bound), bound, 0.0)
+    distance = np.hypot(*(starts - np.asarray(planner.world.goal, dtype=np.float64)).T)
+    return sorted(range(len(starts)), key=lambda n: (-bound[n], -distance[n]))
 
 
 def prepare(planner: TimedPlanner, request: SweepRequest) -> None:
