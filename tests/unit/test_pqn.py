@@ -6,17 +6,20 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 import torch
 
+from app.domain.algorithms.dqn_config import PQNConfig
 from app.domain.algorithms.networks import QNetwork
 from app.domain.algorithms.policy import NetworkPolicy, normalise, policy_from_bytes, policy_to_bytes
-from app.domain.algorithms.pqn import lambda_returns
+from app.domain.algorithms.pqn import BestGreedy, lambda_returns
 from app.domain.algorithms.training import Algorithm, make_config, train
 from app.domain.errors import InvalidInput
 from app.domain.fields import Bounds
+from app.domain.navigation.environment import VectorEnv
 from app.domain.navigation.paths import rollout
 from app.domain.navigation.rewards import Reward
 from app.domain.navigation.world import World
@@ -152,3 +155,54 @@ def test_a_run_resumes_from_its_checkpoint(corridor_world: World) -> None:
     for (wa, ba), (wb, bb) in zip(pa.layers + pa.norms, pb.layers + pb.norms, strict=True):
         assert np.array_equal(wa, wb) and np.array_equal(ba, bb)
     assert np.array_equal(first.log.returns, again.log.returns)
+
+
+def constant_network(world: World, action: int) -> QNetwork:
+    """A network whose greedy action is ``action`` everywhere (its output layer is a bias alone)."""
+    net = QNetwork(world.n_actions, 8, 1, n_inputs=2, layer_norm=True)
+    with torch.no_grad():
+        last = net.body[-1]
+        last.weight.zero_()
+        last.bias.zero_()
+        last.bias[action] = 1.0
+    return net
+
+
+def greedy_return(world: World, starts: np.ndarray, departures: np.ndarray, act: Any) -> float:
+    """Mean return of vessels from ``starts`` acting ``act(positions)`` until each arrives or times out (stepped here)."""
+    env = VectorEnv(world, len(starts), Reward.ENERGY, 0, None)
+    env.place(starts, float(departures[0]))
+    env.t0[:] = departures
+    total, alive = np.zeros(len(starts)), np.ones(len(starts), dtype=bool)
+    for _ in range(world.max_steps):
+        res = env.step(act(env.positions.copy()))
+        total += np.where(alive, res.rewards, 0.0)
+        alive &= ~res.done
+        if not alive.any():
+            break
+    return float(total.mean())
+
+
+def test_the_run_keeps_the_network_whose_greedy_routes_return_most(channel_world: World) -> None:
+    select = BestGreedy(channel_world, Reward.ENERGY, PQNConfig(select_starts=16), seed=3, window=None)
+    east, west = constant_network(channel_world, 0), constant_network(channel_world, 8)  # heading 0: down the channel
+    want = {a: greedy_return(channel_world, select.starts, select.departures, lambda p, a=a: np.full(len(p), a)) for a in (0, 8)}
+    assert want[0] > want[8]
+    for progress, net in ((0.3, west), (0.4, east), (0.5, west)):
+        select.evaluate(net, None, progress)
+    assert select.best == pytest.approx(want[0])
+    assert select.state is not None
+    for name, value in east.state_dict().items():
+        assert torch.equal(select.state[name], value)
+
+
+def test_selection_leaves_training_alone_and_exports_no_worse_than_the_last_network(corridor_world: World) -> None:
+    torch.set_num_threads(1)
+    last = train(corridor_world, Algorithm.PQN, Reward.ENERGY, 120, seed=2, hyperparameters={**SMALL_PQN, "select_every": 0})
+    best = train(
+        corridor_world, Algorithm.PQN, Reward.ENERGY, 120, seed=2, hyperparameters={**SMALL_PQN, "select_every": 0.1, "select_from": 0.2}
+    )
+    assert np.array_equal(last.log.returns, best.log.returns)  # the evaluations draw from their own generator
+    probe = BestGreedy(corridor_world, Reward.ENERGY, PQNConfig(), seed=2, window=None)  # the run's evaluation starts
+    scores = [greedy_return(corridor_world, probe.starts, probe.departures, r.policy.act) for r in (last, best)]
+    assert scores[1] >= scores[0] - 1e-9

@@ -26,6 +26,7 @@ def check_run_keys(config: Any) -> None:
     if not config.checkpoint_every_s > 0:
         raise InvalidInput("hyperparameters.checkpoint_every_s", "must be positive")
 
+
 @dataclass(frozen=True)
 class DQNConfig:
     """Paper IV hyperparameters for DQN / Dueling DQN, plus the batching choices."""
@@ -167,19 +168,31 @@ class PQNConfig:
     """
     grad_clip: float = 10.0
     """Gradient norm clip."""
+    select_every: float = 0.02
+    """Share of the episodes between greedy evaluations from ``select_from`` on; 0: the last network is the policy.
+
+    Online targets keep moving the greedy routes until the last update: from ``select_from`` of the
+    episodes on, every ``select_every`` of them (and at the end) the greedy policy runs from
+    ``select_starts`` fixed random starts (and departures), and the run exports the network whose
+    greedy return (the training reward, no planner) was best.
+    """
+    select_from: float = 0.25
+    """Share of the episodes done before the first greedy evaluation."""
+    select_starts: int = 64
+    """Starts of each greedy evaluation (drawn once per run from the training starts' distribution)."""
     threads: int = 0
     """Torch intra-op threads for this run; 0 keeps torch's default (one per core)."""
     checkpoint_every_s: float = 60.0
     """Seconds between checkpoints when the run has a checkpoint store (and on SIGTERM)."""
 
     def __post_init__(self) -> None:
-        positive = ("hidden", "n_hidden", "lr", "num_envs", "rollout_steps", "epochs", "minibatches")
+        positive = ("hidden", "n_hidden", "lr", "num_envs", "rollout_steps", "epochs", "minibatches", "select_starts")
         check_positive(self, positive)
         if self.minibatches > self.num_envs * self.rollout_steps:
             raise InvalidInput("hyperparameters.minibatches", "must be at most num_envs * rollout_steps")
         if not (0 < self.gamma <= 1):
             raise InvalidInput("hyperparameters.gamma", "must be in (0, 1]")
-        for name in ("td_lambda", "epsilon_start", "epsilon_end", "epsilon_decay"):
+        for name in ("td_lambda", "epsilon_start", "epsilon_end", "epsilon_decay", "select_every", "select_from"):
             if not (0 <= getattr(self, name) <= 1):
                 raise InvalidInput(f"hyperparameters.{name}", "must be in [0, 1]")
         check_run_keys(self)

@@ -41,6 +41,8 @@ from app.domain.navigation.world import World
 
 REPORT_EVERY_S = 0.5
 CHECKPOINT_KEYS = ("q_network", "optimizer", "done", "returns", "reached", "steps", "rng", "generator", "resumes", "time_input")
+SELECT_SEED = 7_919
+"""The greedy evaluations' starts come from ``seed + SELECT_SEED``: the training's own draws stay as they were."""
 
 __all__ = ["PQNConfig", "lambda_returns", "train_pqn"]
 
@@ -62,6 +64,58 @@ def lambda_returns(
         following = rewards[t] + gamma * (1.0 - dones[t]) * bootstrap
         returns[t] = following
     return returns
+
+
+class BestGreedy:
+    """The run's best network by its greedy return from fixed starts (``PQNConfig.select_every``).
+
+    The starts (and departures, on a field that changes in time) are drawn once, as training
+    draws its own; each evaluation runs every vessel greedily until it arrives or times out and
+    scores the network by their mean return, the reward training maximises (no planner)."""
+
+    def __init__(self, world: World, reward: Reward, cfg: PQNConfig, seed: int, window: tuple[float, float] | None) -> None:
+        self.env = VectorEnv(world, cfg.select_starts, reward, seed + SELECT_SEED, window)
+        self.starts = self.env.reset()
+        self.departures = self.env.t0.copy()
+        self.every = cfg.select_every
+        self.next = cfg.select_from
+        self.best = -np.inf
+        self.state: dict[str, torch.Tensor] | None = None
+
+    def due(self, progress: float) -> bool:
+        return self.every > 0 and progress >= self.next
+
+    def evaluate(self, q_network: QNetwork, clock: tuple[float, float] | None, progress: float) -> None:
+        """Score ``q_network`` and keep its weights when it is the best so far; the next look is ``every`` later."""
+        while self.next <= progress:
+            self.next += self.every
+        env, bounds = self.env, self.env.world.bounds
+        env.place(self.starts, float(self.departures[0]))
+        env.t0[:] = self.departures
+        device = next(q_network.parameters()).device
+        total = np.zeros(len(self.starts))
+        alive = np.ones(len(self.starts), dtype=bool)
+        positions = self.starts.copy()
+        with torch.no_grad():
+            while alive.any():
+                obs = torch.from_numpy(network_input(bounds, positions, env.now, clock)).to(device)
+                res = env.step(q_network(obs).argmax(dim=1).cpu().numpy())
+                total += np.where(alive, res.rewards, 0.0)
+                alive &= ~res.done
+                positions = env.positions.copy()
+        score = float(total.mean())
+        if score > self.best:
+            self.best = score
+            self.state = {name: value.detach().clone() for name, value in q_network.state_dict().items()}
+
+    def checkpoint(self) -> dict[str, object]:
+        return {"select_best": self.best, "select_next": self.next, "select_state": self.state}
+
+    def resume(self, state: dict[str, object]) -> None:
+        if state.get("select_state") is not None:
+            self.best = float(state["select_best"])  # type: ignore[arg-type]
+            self.next = float(state["select_next"])  # type: ignore[arg-type]
+            self.state = state["select_state"]  # type: ignore[assignment]
 
 
 def train_pqn(
@@ -108,6 +162,11 @@ def train_pqn(
         log.resume(state)
         resumes, env_seed = resume_generators(state, rng, gen, seed)
 
+    window = None if world.flow.is_static else departure_window
+    select = BestGreedy(world, reward, cfg, seed, window)
+    if saved is not None:
+        select.resume(state)
+
     def save_checkpoint() -> None:
         assert checkpoint is not None
         out = io.BytesIO()
@@ -116,14 +175,14 @@ def train_pqn(
                 "q_network": q_network.state_dict(), "optimizer": optimizer.state_dict(), "done": log.done,
                 "returns": log.returns[: log.done].copy(), "reached": log.reached[: log.done].copy(),
                 "steps": log.steps[: log.done].copy(), "rng": rng.bit_generator.state, "generator": gen.get_state(),
-                "resumes": resumes, "time_input": clock,
+                "resumes": resumes, "time_input": clock, **select.checkpoint(),
             },
             out,
         )  # fmt: skip
         checkpoint.save(out.getvalue())
 
     n, steps = cfg.num_envs, cfg.rollout_steps
-    env = VectorEnv(world, n, reward, env_seed, None if world.flow.is_static else departure_window)
+    env = VectorEnv(world, n, reward, env_seed, window)
     bounds = world.bounds
     positions = env.reset()
     obs = torch.from_numpy(network_input(bounds, positions, env.now, clock)).to(dev)
@@ -188,6 +247,8 @@ def train_pqn(
                     optimizer.step()
             with torch.no_grad():
                 q_values = q_network(obs)
+            if select.due(log.done / episodes):
+                select.evaluate(q_network, clock, log.done / episodes)
             now = time.perf_counter()
             if checkpoint is not None and (sigterm.raised or now - last_checkpoint >= cfg.checkpoint_every_s):
                 last_checkpoint = now
@@ -198,6 +259,10 @@ def train_pqn(
                 last_report = now
                 log.report(callback)
     log.report(callback)
+    if cfg.select_every > 0:
+        select.evaluate(q_network, clock, 1.0)  # the last network competes too
+        assert select.state is not None
+        q_network.load_state_dict(select.state)
     meta: dict[str, object] = {
         "algorithm": "pqn",
         "reward": reward.value,
