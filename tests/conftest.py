@@ -43,9 +43,10 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The xdist groups (``--dist loadgroup``), so that each expensive session or module fixture
     starts on one worker only: the tests on the long-lived server of one backend (``service``)
-    share a worker, and so do those on the private PostgreSQL and Ray of tests/production; every
-    other module runs whole on one worker (its module-scoped servers, the browser); a module marked
-    ``spread`` (each test starts its own servers and workers) is shared out test by test."""
+    share a worker, and so do those on the private PostgreSQL and Ray of tests/production, and the
+    browser modules (their shared server and Chromium, marked ``xdist_group("browser")``); every
+    other module runs whole on one worker (its module-scoped servers); a module marked ``spread``
+    (each test starts its own servers and workers) is shared out test by test."""
     for item in items:
         if item.get_closest_marker("xdist_group") is not None:
             continue

@@ -157,16 +157,44 @@ def ray_head(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             raise RuntimeError(f"ray head failed: {log.read_text()[-2000:]}")
         time.sleep(0.5)
     yield f"127.0.0.1:{port}"
+    # Killed at once: nothing of it is kept, and its graceful stop (SIGTERM) took over 10 s on 2 cores, at the
+    # end of each xdist worker's run.
     pids = descendants(proc.pid)
-    os.killpg(proc.pid, signal.SIGTERM)
-    with contextlib.suppress(subprocess.TimeoutExpired):
-        proc.wait(5)  # its graceful stop can take half a minute on a loaded machine, and nothing of it is kept
-    for pid in pids:  # what is left, in the process group or out of it
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    for pid in pids:  # what left the process group
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-    if proc.poll() is None:
-        proc.kill()
+    with contextlib.suppress(subprocess.TimeoutExpired):
         proc.wait(10)
+
+
+@pytest.fixture(scope="session")
+def chromium() -> Iterator[Any]:
+    """One headless Debian Chromium (Playwright) for the browser modules; each opens its own pages on it."""
+    sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
+    from tests.integration.sandbox import launch_chromium
+
+    with sync_playwright() as p:
+        browser = launch_chromium(p)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+@pytest.fixture(scope="session")
+def viewer_sandbox(ray_head: str) -> Iterator[Any]:
+    """One ``flowroute serve`` on a temp SQLite file (``tests/integration/sandbox.py``), joined to the session's Ray
+    head, for the viewer's browser modules (xdist group ``browser``): each seeds it with its own fields and jobs and
+    starts its own viewer on it. One server and one Ray for all of them instead of one each (15-30 s apiece on 2 cores)."""
+    from tests.integration.sandbox import Sandbox
+
+    sandbox = Sandbox(ray_address=ray_head)
+    try:
+        yield sandbox
+    finally:
+        sandbox.close()
 
 
 BACKENDS = ["sqlite", "postgresql"]

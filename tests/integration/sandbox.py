@@ -58,9 +58,13 @@ def free_port() -> int:
 
 
 class Sandbox:
-    """``flowroute serve`` on a free port with its own SQLite file, no demo field, and an HTTP client."""
+    """``flowroute serve`` on a free port with its own SQLite file, no demo field, and an HTTP client.
 
-    def __init__(self, log_path: Path | None = None) -> None:
+    Its worker starts its own local Ray for its first job, or joins the Ray head at ``ray_address``
+    (the test session's, ``tests/integration/conftest.py``: a local Ray takes 10-15 s to start on 2 cores).
+    """
+
+    def __init__(self, log_path: Path | None = None, ray_address: str | None = None) -> None:
         self._tmp = tempfile.TemporaryDirectory(prefix="frv-")  # short: Ray puts unix sockets under it
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -70,11 +74,14 @@ class Sandbox:
             "FLOWROUTE_DEMO_FIELD": "false",
             "FLOWROUTE_DEMO_JOB": "false",
             "FLOWROUTE_VIEWER": "false",  # the tests start their own viewer
+        }
+        if ray_address is not None:
+            env["RAY_ADDRESS"] = ray_address
+        else:
             # Ray's own temp dir: otherwise the worker's ray.init() finds another local Ray (another
             # service or test on the machine) through /tmp/ray and tries to join it.
-            "RAY_TMPDIR": self._tmp.name,
-        }
-        env.pop("RAY_ADDRESS", None)
+            env["RAY_TMPDIR"] = self._tmp.name
+            env.pop("RAY_ADDRESS", None)
         log = open(log_path or Path(self._tmp.name) / "serve.log", "wb")  # noqa: SIM115 - lives as long as the process
         self._log = log
         self.process = subprocess.Popen(
@@ -86,7 +93,7 @@ class Sandbox:
         )
         self.http = httpx.Client(base_url=self.url, timeout=60.0)
         try:
-            wait_for(self._healthy, 120.0, f"flowroute serve at {self.url} (log: {log.name})", interval=0.5)
+            wait_for(self._healthy, 120.0, f"flowroute serve at {self.url} (log: {log.name})")
         except BaseException:
             self.close()
             raise
@@ -131,7 +138,7 @@ class Sandbox:
                 raise RuntimeError(f"training failed: {failed[0].get('error')}")
             return jobs if all(j["status"] == "succeeded" for j in jobs) else None
 
-        return wait_for(finished, timeout, f"{len(ids)} training jobs", interval=1.0)
+        return wait_for(finished, timeout, f"{len(ids)} training jobs", interval=0.25)
 
     def close(self) -> None:
         self.http.close()

@@ -1,8 +1,8 @@
 """The viewer in a real browser: Debian Chromium (software WebGL) via Playwright, the real API underneath.
 
-One module-scoped set-up (about a minute on 2 cores): ``flowroute serve`` on a temp SQLite
-file with the paper's Exp 2 field (three islands) and two small Q-learning jobs (energy and
-lan reward), the viewer in-process on an ephemeral port, one Chromium page. Pixel checks use
+One module-scoped set-up: the paper's Exp 2 field (three islands) and two small Q-learning jobs
+(energy and lan reward) on the browser modules' shared ``flowroute serve`` (``viewer_sandbox``, a
+temp SQLite file), the viewer in-process on an ephemeral port, one page of the shared Chromium. Pixel checks use
 colours the page really renders: the speed image is unlit, so viridis appears as is.
 """
 
@@ -35,7 +35,6 @@ from tests.integration.sandbox import (
     Sandbox,
     canvas_size,
     jet_currents,
-    launch_chromium,
     open_viewer,
     wait_for,
     world_to_pixel,
@@ -44,6 +43,7 @@ from tests.integration.sandbox import (
 pytestmark = [
     pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
     pytest.mark.timeout(420),
+    pytest.mark.xdist_group("browser"),  # one worker for the modules on the shared viewer_sandbox and chromium
 ]
 
 REPO = Path(__file__).resolve().parents[2]
@@ -51,32 +51,30 @@ EPISODES = 300
 
 
 @pytest.fixture(scope="module")
-def setup() -> Iterator[dict[str, Any]]:
-    sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
-
-    sandbox = Sandbox()
+def setup(chromium: Any, viewer_sandbox: Sandbox) -> Iterator[dict[str, Any]]:  # chromium first: no Playwright, no server
+    sandbox = viewer_sandbox
+    field, spec = sandbox.create_field(REPO / "scenarios" / "paper-exp2.json")
+    runs = [{"algorithm": "qlearning", "reward": reward, "episodes": EPISODES, "seed": 0} for reward in ("energy", "lan")]
+    jobs = {job["reward"]: job for job in sandbox.train(field["id"], spec, runs)}
+    handle = start_viewer(sandbox.url, "127.0.0.1", 0, poll_s=1.0)
     try:
-        field, spec = sandbox.create_field(REPO / "scenarios" / "paper-exp2.json")
-        runs = [{"algorithm": "qlearning", "reward": reward, "episodes": EPISODES, "seed": 0} for reward in ("energy", "lan")]
-        jobs = {job["reward"]: job for job in sandbox.train(field["id"], spec, runs)}
-        handle = start_viewer(sandbox.url, "127.0.0.1", 0, poll_s=1.0)
+        page = open_viewer(chromium, handle.url, timeout_ms=120_000)  # a shared 2-core machine can be slow
         try:
-            with sync_playwright() as p:
-                browser = launch_chromium(p)
-                page = open_viewer(browser, handle.url, timeout_ms=120_000)  # a shared 2-core machine can be slow
-                client = wait_for(lambda: next(iter(handle.server.get_clients().values()), None), 30, "the browser's websocket")
-                pose = mapframe.top_down_pose(handle.viewer.state.frame)
-                wait_for(lambda: np.allclose(client.camera.position, pose[0], atol=0.5), 30, "the top-down camera")
-                # The planner's reference routes come last (after the learned ones): the pictures start from the full scene.
-                wait_for(lambda: handle.viewer.state.routes and "/planner/routes" in handle.viewer.scene.handles, 120, "the first routes")
-                yield {
-                    "sandbox": sandbox, "viewer": handle.viewer, "page": page, "client": client, "jobs": jobs, "spec": spec, "browser": browser
-                }
-                browser.close()
+            client = wait_for(lambda: next(iter(handle.server.get_clients().values()), None), 30, "the browser's websocket")
+            viewer = handle.viewer
+            wait_for(lambda: viewer.state.field is not None, 60, "the first field")
+            if viewer.state.field["id"] != field["id"]:  # the sandbox is shared: another browser module's field came first
+                choose(page, "Field", field_option(field))
+                wait_for(lambda: viewer.state.field["id"] == field["id"], 60, "the Exp 2 field")
+            pose = mapframe.top_down_pose(viewer.state.frame)
+            wait_for(lambda: np.allclose(client.camera.position, pose[0], atol=0.5), 30, "the top-down camera")
+            # The planner's reference routes come last (after the learned ones): the pictures start from the full scene.
+            wait_for(lambda: viewer.state.routes and "/planner/routes" in viewer.scene.handles, 120, "the first routes")
+            yield {"sandbox": sandbox, "viewer": viewer, "page": page, "client": client, "jobs": jobs, "spec": spec, "browser": chromium}
         finally:
-            handle.stop()
+            page.close()
     finally:
-        sandbox.close()
+        handle.stop()
 
 
 def canvas_pixels(page: Any) -> np.ndarray:

@@ -2,9 +2,9 @@
 
 Such a field lists one time (t = 0, the closed form holds at every time), yet its flow moves: the
 viewer gives it a time slider over ``timeline.analytic_span`` and a departure chart like data with
-several snapshots, while a static Lamb field keeps no slider. Set-up: ``flowroute serve`` on a temp
-SQLite file with paper-exp1 (static) and drifting-vortices (120 x 100 m), one tiny Q-learning job
-on the drifting field, the viewer in-process, one Chromium page (about a minute on 2 cores).
+several snapshots, while a static Lamb field keeps no slider. Set-up: paper-exp1 (static) and
+drifting-vortices (120 x 100 m) on the browser modules' shared ``flowroute serve`` (``viewer_sandbox``),
+one tiny Q-learning job on the drifting field, the viewer in-process, one page of the shared Chromium.
 """
 
 from __future__ import annotations
@@ -23,12 +23,13 @@ from frontend import mapframe, meshes
 from frontend import timeline as tl
 from frontend.app import start_viewer
 from frontend.departures import BEST_RGB, CHOSEN_RGB
-from tests.integration.sandbox import CHROMIUM, Sandbox, canvas_size, launch_chromium, open_viewer, wait_for, world_to_pixel
+from tests.integration.sandbox import CHROMIUM, Sandbox, canvas_size, open_viewer, wait_for, world_to_pixel
 from tests.integration.test_viewer_browser import canvas_pixels, choose, field_option, near, time_slider
 
 pytestmark = [
     pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
     pytest.mark.timeout(420),
+    pytest.mark.xdist_group("browser"),  # one worker for the modules on the shared viewer_sandbox and chromium
 ]
 
 REPO = Path(__file__).resolve().parents[2]
@@ -37,35 +38,34 @@ SPAN = 240.0
 
 
 @pytest.fixture(scope="module")
-def setup() -> Iterator[dict[str, Any]]:
-    sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
-
-    sandbox = Sandbox()
+def setup(chromium: Any, viewer_sandbox: Sandbox) -> Iterator[dict[str, Any]]:  # chromium first: no Playwright, no server
+    sandbox = viewer_sandbox
+    static, _ = sandbox.create_field(REPO / "scenarios" / "paper-exp1.json")  # first: the field the viewer opens on (alone)
+    spec = json.loads((REPO / "scenarios" / "drifting-vortices.json").read_text())
+    body = {"source": "lamb", "name": spec["name"], "bounds": spec["bounds"], "vortices": spec["vortices"], "starts": [spec["starts"][-1]]}
+    response = sandbox.http.post("/v1/fields", json=body)  # one start: one learned and one planned route to wait for
+    assert response.status_code == 201, response.text
+    drifting = response.json()
+    assert static["times"] == drifting["times"] == [0.0]  # the API lists one time for both
+    assert (static["time_varying"], drifting["time_varying"]) == (False, True)  # and says which one moves
+    (job,) = sandbox.train(drifting["id"], spec, [{"algorithm": "qlearning", "episodes": 5, "max_steps": 40, "seed": 0}])
+    handle = start_viewer(sandbox.url, "127.0.0.1", 0, poll_s=1.0)
     try:
-        static, _ = sandbox.create_field(REPO / "scenarios" / "paper-exp1.json")  # first: the field the viewer opens on
-        spec = json.loads((REPO / "scenarios" / "drifting-vortices.json").read_text())
-        body = {"source": "lamb", "name": spec["name"], "bounds": spec["bounds"], "vortices": spec["vortices"], "starts": [spec["starts"][-1]]}
-        response = sandbox.http.post("/v1/fields", json=body)  # one start: one learned and one planned route to wait for
-        assert response.status_code == 201, response.text
-        drifting = response.json()
-        assert static["times"] == drifting["times"] == [0.0]  # the API lists one time for both
-        (job,) = sandbox.train(drifting["id"], spec, [{"algorithm": "qlearning", "episodes": 5, "max_steps": 40, "seed": 0}])
-        handle = start_viewer(sandbox.url, "127.0.0.1", 0, poll_s=1.0)
+        page = open_viewer(chromium, handle.url, timeout_ms=120_000)
         try:
-            with sync_playwright() as p:
-                browser = launch_chromium(p)
-                page = open_viewer(browser, handle.url, timeout_ms=120_000)
-                client = wait_for(lambda: next(iter(handle.server.get_clients().values()), None), 30, "the browser's websocket")
-                viewer = handle.viewer
-                wait_for(lambda: viewer.state.field is not None and viewer.state.field["id"] == static["id"], 60, "the static field")
-                pose = mapframe.top_down_pose(viewer.state.frame)
-                wait_for(lambda: np.allclose(client.camera.position, pose[0], atol=0.5), 30, "the top-down camera")
-                yield {"sandbox": sandbox, "viewer": viewer, "page": page, "client": client, "static": static, "drifting": drifting, "job": job}
-                browser.close()
+            client = wait_for(lambda: next(iter(handle.server.get_clients().values()), None), 30, "the browser's websocket")
+            viewer = handle.viewer
+            wait_for(lambda: viewer.state.field is not None, 60, "the first field")
+            if viewer.state.field["id"] != static["id"]:  # the sandbox is shared: another browser module's field came first
+                choose(page, "Field", field_option(static))
+            wait_for(lambda: viewer.state.field is not None and viewer.state.field["id"] == static["id"], 60, "the static field")
+            pose = mapframe.top_down_pose(viewer.state.frame)
+            wait_for(lambda: np.allclose(client.camera.position, pose[0], atol=0.5), 30, "the top-down camera")
+            yield {"sandbox": sandbox, "viewer": viewer, "page": page, "client": client, "static": static, "drifting": drifting, "job": job}
         finally:
-            handle.stop()
+            page.close()
     finally:
-        sandbox.close()
+        handle.stop()
 
 
 def show_drifting(setup: dict[str, Any]) -> None:

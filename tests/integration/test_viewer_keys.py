@@ -23,11 +23,12 @@ import pytest
 from frontend import colors
 from frontend.client import FlowRouteClient
 from tests.integration.conftest import FAST, Server, free_port
-from tests.integration.sandbox import CHROMIUM, launch_chromium, open_viewer, wait_for
+from tests.integration.sandbox import CHROMIUM, open_viewer, wait_for
 
 pytestmark = [
     pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
     pytest.mark.timeout(480),
+    pytest.mark.xdist_group("browser"),  # beside the other browser modules: the same chromium and Ray head
 ]
 
 ADMIN_KEY = "admin-key-for-tests"
@@ -43,9 +44,9 @@ GOAL = [110, 90]
 
 
 @pytest.fixture(scope="module")
-def keyed() -> Iterator[dict[str, Any]]:
+def keyed(ray_head: str) -> Iterator[dict[str, Any]]:
     """`serve` with keys and the viewer's key, and one succeeded Q-learning job on a field with default starts."""
-    with tempfile.TemporaryDirectory(prefix="frk-") as tmp:  # short: Ray puts unix sockets under it
+    with tempfile.TemporaryDirectory(prefix="frk-") as tmp:
         viewer_port = free_port()
         env = {
             **FAST,
@@ -55,7 +56,7 @@ def keyed() -> Iterator[dict[str, Any]]:
             "FLOWROUTE_VIEWER_API_KEY": VIEWER_KEY,
             "FLOWROUTE_VIEWER": "true",
             "FLOWROUTE_VIEWER_PORT": str(viewer_port),
-            "RAY_TMPDIR": tmp,  # its own local Ray, not one another test or service left under /tmp/ray
+            "RAY_ADDRESS": ray_head,  # the session's Ray head: a local Ray of its own takes 10-15 s to start
         }
         server = Server(env, Path(tmp) / "serve.log")
         try:
@@ -107,24 +108,21 @@ def canvas_pixels(page: Any) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(page.screenshot(clip=box, timeout=120_000))).convert("RGB"))
 
 
-def test_the_viewer_of_a_keyed_server_draws_the_routes(keyed: dict[str, Any]) -> None:
+def test_the_viewer_of_a_keyed_server_draws_the_routes(keyed: dict[str, Any], chromium: Any) -> None:
     """In Chromium: the route table lists the job's and the planner's routes, and the job's colour is on the map."""
-    sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
     job = keyed["job"]
     route_rgb = np.array(colors.route_color(job["algorithm"], job["reward"]))
-    with sync_playwright() as p:
-        browser = launch_chromium(p)
-        try:
-            page = open_viewer(browser, keyed["viewer_url"], timeout_ms=120_000)
-            # The table fills only once both POSTs (the job's /paths and the planner's /plan) were answered.
-            page.get_by_text("planner", exact=True).first.wait_for(timeout=120_000)
-            assert "requires an API key" not in page.content()  # the 401 the viewer used to show
-            deadline = time.monotonic() + 60
-            while True:
-                pixels = canvas_pixels(page)
-                drawn = int((np.abs(pixels.astype(int) - route_rgb).sum(axis=-1) <= 70).sum())
-                if drawn > 1500 or time.monotonic() > deadline:  # software WebGL on a busy machine can lag
-                    break
-            assert drawn > 1500, f"only {drawn} pixels of the route colour {tuple(route_rgb)}"
-        finally:
-            browser.close()
+    page = open_viewer(chromium, keyed["viewer_url"], timeout_ms=120_000)
+    try:
+        # The table fills only once both POSTs (the job's /paths and the planner's /plan) were answered.
+        page.get_by_text("planner", exact=True).first.wait_for(timeout=120_000)
+        assert "requires an API key" not in page.content()  # the 401 the viewer used to show
+        deadline = time.monotonic() + 60
+        while True:
+            pixels = canvas_pixels(page)
+            drawn = int((np.abs(pixels.astype(int) - route_rgb).sum(axis=-1) <= 70).sum())
+            if drawn > 1500 or time.monotonic() > deadline:  # software WebGL on a busy machine can lag
+                break
+        assert drawn > 1500, f"only {drawn} pixels of the route colour {tuple(route_rgb)}"
+    finally:
+        page.close()

@@ -123,15 +123,15 @@ class RayHead:
         return found
 
     def stop(self) -> None:
+        """Killed at once: nothing of it is kept, and a graceful stop (SIGTERM) took over 10 s on 2 cores."""
         pids = descendants(self.proc.pid)
-        try:
-            os.killpg(self.proc.pid, signal.SIGTERM)
-            self.proc.wait(5)  # whatever is still up after that is killed below
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            pass
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
         for pid in pids:  # anything of ours that left the process group
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(10)
         shutil.rmtree(self.temp_dir, ignore_errors=True)
 
 
