@@ -155,7 +155,7 @@ def ray_head(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     while "Ray runtime started" not in log.read_text():
         if proc.poll() is not None or time.monotonic() > deadline:
             raise RuntimeError(f"ray head failed: {log.read_text()[-2000:]}")
-        time.sleep(0.5)
+        time.sleep(0.2)
     yield f"127.0.0.1:{port}"
     # Killed at once: nothing of it is kept, and its graceful stop (SIGTERM) took over 10 s on 2 cores, at the
     # end of each xdist worker's run.
