@@ -73,9 +73,10 @@ def learner_bytes(config: Config) -> int:
     """Estimated memory of a learner's run (bytes), from its configuration alone (exact Python integers).
 
     Tabular: the Q-table, ``grid_x * grid_y * time_bins`` states x 16 float64. The DQN family:
-    the network (weights, gradients, Adam's two moments and, for DQN, a target copy), the
-    activations of its largest batch kept for the backward pass, the replay buffer (DQN, twice:
-    a checkpoint copies it) or the rollout (PQN), and the vessels stepped together.
+    the network (weights, gradients, Adam's two moments and, for DQN, a target copy; for PQN the
+    best greedy network's copy), the activations of its largest batch kept for the backward pass,
+    the replay buffer (DQN, twice: a checkpoint copies it) or the rollout (PQN), and the vessels
+    stepped together (PQN: its training vessels and its greedy evaluations' ``select_starts``).
     """
     if isinstance(config, TabularConfig):
         return config.grid_x * config.grid_y * config.time_bins * N_ACTIONS * 8
@@ -83,8 +84,10 @@ def learner_bytes(config: Config) -> int:
     weights = network_weights(width, layers)
     buffer_size = int(getattr(config, "buffer_size", 0))
     rollout = int(getattr(config, "rollout_steps", 0)) * envs
-    copies = 5 if buffer_size else 4
-    rows = max(int(getattr(config, "batch_size", 0)), envs, rollout // max(1, int(getattr(config, "minibatches", 1))))
+    judged = int(getattr(config, "select_starts", 0))
+    copies = 5 if buffer_size or judged else 4
+    rows = max(int(getattr(config, "batch_size", 0)), envs, judged, rollout // max(1, int(getattr(config, "minibatches", 1))))
+    envs += judged
     activations = 4 * rows * width * layers + 2 * rows * N_ACTIONS
     transitions = 2 * buffer_size + 2 * rollout  # each: 2 observations, action (int64), reward, done
     return FLOAT_BYTES * (copies * weights + activations) + transitions * (2 * N_INPUTS * FLOAT_BYTES + 16) + envs * ENV_BYTES

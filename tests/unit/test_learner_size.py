@@ -44,6 +44,7 @@ def test_a_dqn_estimate_holds_its_network_optimiser_and_buffer() -> None:
         (Algorithm.DQN, {"threads": 10**6}, "threads"),
         (Algorithm.PQN, {"num_envs": 10**8}, "num_envs"),
         (Algorithm.PQN, {"rollout_steps": 10**8, "hidden": 128}, "rollout_steps"),
+        (Algorithm.PQN, {"select_starts": 10**8}, "select_starts"),
     ],
 )
 def test_sizes_past_the_limits_are_refused_naming_the_key(algorithm: Algorithm, hyperparameters: dict[str, float], key: str) -> None:
