@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -155,6 +156,22 @@ def test_a_run_resumes_from_its_checkpoint(corridor_world: World) -> None:
     for (wa, ba), (wb, bb) in zip(pa.layers + pa.norms, pb.layers + pb.norms, strict=True):
         assert np.array_equal(wa, wb) and np.array_equal(ba, bb)
     assert np.array_equal(first.log.returns, again.log.returns)
+
+
+def test_a_checkpoint_whose_kept_network_does_not_fit_is_refused_before_training(corridor_world: World) -> None:
+    store = MemoryStore()
+    hyper = {**SMALL_PQN, "checkpoint_every_s": 1e-6}
+    train(corridor_world, Algorithm.PQN, Reward.ENERGY, 60, seed=1, hyperparameters=hyper, checkpoint=store)
+    assert store.latest is not None
+    state = torch.load(io.BytesIO(store.latest), weights_only=False)
+    assert state["select_state"] is not None  # the run had evaluated and kept a network
+    state["select_state"] = {"body.0.weight": torch.zeros(3, 3)}  # another network's weights
+    forged = io.BytesIO()
+    torch.save(state, forged)
+    store.latest = forged.getvalue()
+    with pytest.raises(InvalidInput) as refused:
+        train(corridor_world, Algorithm.PQN, Reward.ENERGY, 120, seed=1, hyperparameters=hyper, checkpoint=store)
+    assert refused.value.field == "checkpoint" and "select_state" in str(refused.value)
 
 
 def constant_network(world: World, action: int) -> QNetwork:

@@ -34,7 +34,7 @@ from app.domain.algorithms.dqn_config import PQNConfig, auto_reward_scale
 from app.domain.algorithms.networks import QNetwork
 from app.domain.algorithms.policy import network_input
 from app.domain.algorithms.progress import EpisodeLog, ProgressCallback, TrainResult
-from app.domain.errors import Interrupted
+from app.domain.errors import Interrupted, InvalidInput
 from app.domain.navigation.environment import VectorEnv
 from app.domain.navigation.rewards import Reward
 from app.domain.navigation.world import World
@@ -111,11 +111,23 @@ class BestGreedy:
     def checkpoint(self) -> dict[str, object]:
         return {"select_best": self.best, "select_next": self.next, "select_state": self.state}
 
-    def resume(self, state: dict[str, object]) -> None:
-        if state.get("select_state") is not None:
-            self.best = float(state["select_best"])  # type: ignore[arg-type]
-            self.next = float(state["select_next"])  # type: ignore[arg-type]
-            self.state = state["select_state"]  # type: ignore[assignment]
+    def resume(self, state: dict[str, object], q_network: QNetwork) -> None:
+        """Take a checkpoint's kept network and scores back; ``InvalidInput("checkpoint", ...)`` when that network is not
+        one of ``q_network``'s shape or the scores are not numbers (the checkpoint is data from a file)."""
+        kept = state.get("select_state")
+        if kept is None:
+            return
+        current = q_network.state_dict()
+        fits = (
+            isinstance(kept, dict)
+            and kept.keys() == current.keys()
+            and all(isinstance(kept[name], torch.Tensor) and kept[name].shape == value.shape for name, value in current.items())
+        )
+        scores = [state.get("select_best"), state.get("select_next")]
+        if not fits or not all(isinstance(x, float | int) and not isinstance(x, bool) for x in scores):
+            raise InvalidInput("checkpoint", "its select_state (the best greedy network kept) does not fit this run's network")
+        self.best, self.next = float(scores[0]), float(scores[1])  # type: ignore[arg-type]
+        self.state = kept  # type: ignore[assignment]
 
 
 def train_pqn(
@@ -165,7 +177,7 @@ def train_pqn(
     window = None if world.flow.is_static else departure_window
     select = BestGreedy(world, reward, cfg, seed, window)
     if saved is not None:
-        select.resume(state)
+        select.resume(state, q_network)
 
     def save_checkpoint() -> None:
         assert checkpoint is not None
